@@ -45,7 +45,11 @@ wrench_grasp:
   object_params: {mass: 0.3, com: [0.0408, 0.0, 0.0], finger_friction: 0.9}
   # Planned at grasp time (the paper's way); replanned only if the contacts move by 2 cm.
   planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.02, replan_angle: 0.5}
-  admittance: {closing_force: 1.0, stiffness: 30.0}
+  # A stiff hand: with the model's soft joint PD (p 3 N*m/rad) the fingers give way by
+  # millimetres when the table lets go of the weight, and the wrench turned 10-50 deg in
+  # the hand; at p 50 it turns under 1 deg. The admittance stiffness K scales with it.
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 1.0, stiffness: 500.0}
   camera_position: [0.85, 0.45, 0.35]
   camera_target: [0.55, 0.0, 0.05]
 

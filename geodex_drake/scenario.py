@@ -63,6 +63,15 @@ class ArmMotion:
 
 
 @dc.dataclass
+class HandGains:
+    """The hand's joint PD gains, for every Allegro joint: p [N*m/rad], d [N*m*s/rad].
+    None keeps the model's (models/allegro: p 3.0, d 0.1)."""
+
+    p: float | None = None
+    d: float | None = None
+
+
+@dc.dataclass
 class MetricsSpec:
     """convergence_time [s]: force errors are averaged from then on. hold_start,
     lift_end [s]: the window in which the object must not turn relative to the hand by
@@ -100,6 +109,7 @@ class Scenario:
     estimator: ForceEstimatorParams = dc.field(default_factory=ForceEstimatorParams)
     planner: ForcePlannerParams = dc.field(default_factory=ForcePlannerParams)
     admittance: AdmittanceParams = dc.field(default_factory=AdmittanceParams)
+    hand_gains: HandGains = dc.field(default_factory=HandGains)
     camera_position: list[float] = dc.field(default_factory=lambda: [1.0, 0.6, 0.5])
     camera_target: list[float] = dc.field(default_factory=lambda: [0.55, 0.0, 0.05])
     name: str = ""
@@ -117,6 +127,9 @@ class Scenario:
                              f"{len(grasp.contact_points)} and {len(grasp.contact_normals)}")
         if len(self.arm_motion.times) != len(self.arm_motion.offsets):
             raise ValueError("arm_motion.times and arm_motion.offsets must have the same length")
+        for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
+            if gain is not None and not gain >= 0:
+                raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
         for params in (self.estimator, self.planner, self.admittance):
             params.fingers = list(grasp.fingers)
 

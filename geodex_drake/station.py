@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
@@ -55,6 +56,7 @@ def _BuildStation(scenario: Scenario, *, meshcat=None) -> Station:
     builder = DiagramBuilder()
     plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
     ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+    _set_hand_gains(plant, scenario.hand_gains)
     plant.Finalize()
     if not plant.HasBodyNamed(scenario.object):
         raise ValueError(f"object {scenario.object!r} is not a body of the scenario's models")
@@ -81,6 +83,19 @@ def _BuildStation(scenario: Scenario, *, meshcat=None) -> Station:
                                fingers=scenario.grasp.fingers)
     return Station(builder=builder, plant=plant, scene_graph=scene_graph, systems=systems,
                    grasp_positions=q0, arm_trajectory=arm_trajectory)
+
+
+def _set_hand_gains(plant, gains) -> None:
+    """Overrides the hand's joint PD gains where `gains` (HandGains) says so."""
+    hand = plant.GetModelInstanceByName(HAND)
+    for index in range(plant.num_actuators()):  # (GetJointActuatorIndices needs Finalize)
+        actuator = plant.get_joint_actuator(JointActuatorIndex(index))
+        if actuator.model_instance() != hand:
+            continue
+        model = actuator.get_controller_gains()
+        actuator.set_controller_gains(PdControllerGains(
+            p=model.p if gains.p is None else gains.p,
+            d=model.d if gains.d is None else gains.d))
 
 
 def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:

@@ -37,6 +37,7 @@ def test_overrides_from_yaml_dict_and_assignments():
      r"cannot set planner.min_force = 'strong'"),
     ("wrench_grasp", "{feedback: telepathy}", r"feedback must be one of .* got 'telepathy'"),
     ("wrench_grasp", "{duration: -1}", r"duration must be > 0, got -1"),
+    ("wrench_grasp", "{hand_gains: {p: -5.0}}", r"hand_gains.p must be >= 0, got -5.0"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):

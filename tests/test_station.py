@@ -46,3 +46,17 @@ def test_a_short_run_logs_every_signal(name, feedback):
     assert np.sum(np.linalg.norm(result.true[-1], axis=1)[grasp] > 0.1) >= 2
     assert set(result.metrics) >= {"force_error_N", "force_error_true_N",
                                    "object_rotation_deg", "success"}
+
+
+def test_hand_gains_override_the_models_joint_pd():
+    def gains(overrides):
+        diagram = MakeStation(LoadScenario(scenario_name="sphere_pinch", overrides=overrides))
+        plant = diagram.GetSubsystemByName("plant")
+        hand, arm = (plant.GetModelInstanceByName(name) for name in ("allegro_hand", "fr3"))
+        return [[(g.p, g.d) for g in (plant.get_joint_actuator(i).get_controller_gains()
+                                      for i in plant.GetJointActuatorIndices(instance))]
+                for instance in (hand, arm)]
+
+    (hand, arm), (stiff_hand, same_arm) = gains({}), gains({"hand_gains": {"p": 50.0}})
+    assert set(hand) == {(3.0, 0.1)} and set(stiff_hand) == {(50.0, 0.1)}
+    assert same_arm == arm
