@@ -119,3 +119,84 @@ cylinder_grasp:
   admittance: {closing_force: 1.0, stiffness: 30.0}
   camera_position: [0.9, 0.5, 0.4]
   camera_target: [0.55, 0.0, 0.06]
+
+cube_pivot:
+  description: >-
+    2-finger pivot of a 0.15 kg, 8 cm cube about its vertical edge on the table, yaw 58 -> 30 deg
+    (paper Fig. 9, 14, 16).
+  object: cube
+  directives:
+  - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
+  - add_directives: {file: package://geodex_models/directives/objects/cube.dmd.yaml}
+  duration: 10.0
+  grasp:
+    fingers: [thumb, index]
+    # Across the cube on its -y and +y faces (O at the cube's centre), 5 cm above the table.
+    contact_points: [[0, -0.04, 0.01], [0, 0.04, 0.01]]
+    contact_normals: [[0, 1, 0], [0, -1, 0]]
+    # Pads within 17 deg of the faces (the hand nearly on its side); at 0.8 rad the index
+    # wraps round and its phalanges shove the cube.
+    pad_alignment: 0.3
+    hand_alignment: 3.0
+    nominal_positions: *grasp_nominal
+  # About the vertical edge at the cube's (+x, +y) corner; the hand's base turns 3/4 of the
+  # way (the paper's precomputed path does about 2/3), the fingers the rest (by inverse
+  # kinematics, which finds no finger motion for this grasp at 0.7 or less).
+  pivot:
+    axis: [0, 0, 1]
+    point: [0.04, 0.04, -0.04]
+    start_angle: 58.0
+    end_angle: 30.0
+    times: [2.0, 8.0]
+    arm_fraction: 0.75
+    extrinsic_points: [[0.04, 0.04, -0.04], [-0.04, 0.04, -0.04], [-0.04, -0.04, -0.04],
+                       [0.04, -0.04, -0.04]]
+  # Judged by the angle's tracking (DESIGN.md); the pivot's slip is reported.
+  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 10.0, lift_height: 0.0,
+            max_rotation: null, max_displacement: 1.0, max_angle_rms: 2.0, max_pivot_slip: null}
+  object_params: {mass: 0.15, com: [0, 0, 0], finger_friction: 0.8, extrinsic_friction: 0.6}
+  estimator: {method: extrinsic_qp}
+  planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0}
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 10.0, stiffness: 500.0}
+  camera_position: [0.85, 0.45, 0.35]
+  camera_target: [0.55, 0.0, 0.04]
+
+screwdriver_pivot:
+  description: >-
+    2-finger pivot of a 0.3 kg screwdriver about its tip on the table, lifting the handle
+    8 -> 25 deg (paper Fig. 15, 17).
+  object: screwdriver
+  directives:
+  - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
+  - add_directives: {file: package://geodex_models/directives/objects/screwdriver_pivot.dmd.yaml}
+  duration: 9.0
+  grasp:
+    fingers: [thumb, index]
+    # Across the handle (radius 0.016 m; O on the shaft's axis at the tip, x along it), at
+    # its sides 33 mm beyond the COM (x_O = 0.167), so that the tip carries part of the
+    # weight: at the COM the plan has no room for the tip's friction.
+    contact_points: [[0.20, -0.016, 0.0], [0.20, 0.016, 0.0]]
+    contact_normals: [[0, 1, 0], [0, -1, 0]]
+    pad_alignment: 0.8
+    hand_alignment: 1.5
+    nominal_positions: *grasp_nominal
+  # The hand's base carries the handle along the whole arc about the tip (the fingers
+  # hold); the inverse kinematics found no finger motion for a 2/3 share here.
+  pivot:
+    axis: [1, 0, 0]
+    point: [0.0, 0.0, -0.004]
+    start_angle: 8.0
+    end_angle: 25.0
+    times: [2.0, 7.0]
+    arm_fraction: 1.0
+    extrinsic_points: [[0.0, 0.0, -0.004]]
+  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 9.0, lift_height: 0.0,
+            max_rotation: null, max_displacement: 1.0, max_angle_rms: 7.0, max_pivot_slip: 0.01}
+  object_params: {mass: 0.3, com: [0.1674, 0, 0], finger_friction: 0.6, extrinsic_friction: 0.6}
+  estimator: {method: extrinsic_qp}
+  planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0}
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 10.0, stiffness: 500.0}
+  camera_position: [0.85, 0.45, 0.35]
+  camera_target: [0.55, -0.0, 0.04]

@@ -11,7 +11,8 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from geodex_drake.systems.admittance import AdmittanceController, AdmittanceParams
 from geodex_drake.systems.body_pose import BodyPoseSelector
@@ -53,7 +54,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         extrinsic_points_W, extrinsic_normals_W: fixed environment contacts (e.g. the
             pivot on the table), (num_extrinsic, 3) in W, normals into the object.
         planned_contacts: plan the force trajectory along these contacts (pivoting)
-            instead of from the sensed contacts.
+            instead of from the sensed contacts; without extrinsic_points_W, the
+            estimator takes its extrinsic contacts from the plan too (in time).
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback must be one of {FEEDBACK}, got {feedback!r}")
@@ -61,10 +63,15 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
             else plant.GetModelInstanceByName("allegro_hand"))
     extrinsic_points = np.reshape(np.asarray(extrinsic_points_W, dtype=float), (-1, 3))
     extrinsic_normals = np.reshape(np.asarray(extrinsic_normals_W, dtype=float), (-1, 3))
-    num_extrinsic = len(extrinsic_points)
     if extrinsic_normals.shape != extrinsic_points.shape:
         raise ValueError(f"extrinsic_normals_W must match extrinsic_points_W's shape "
                          f"{extrinsic_points.shape}, got {extrinsic_normals.shape}")
+    planned_extrinsic = None
+    if planned_contacts is not None and not len(extrinsic_points):
+        planned_extrinsic = planned_contacts
+        extrinsic_points = planned_contacts.extrinsic_points[0]
+        extrinsic_normals = planned_contacts.extrinsic_normals[0]
+    num_extrinsic = len(extrinsic_points)
 
     sensor = builder.AddNamedSystem("tactile_sensor", TactileSensorModel(plant, params=tactile))
     builder.Connect(plant.get_contact_results_output_port(),
@@ -79,7 +86,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
             params=params, object_params=object_params, num_extrinsic=num_extrinsic))
         builder.Connect(sensor.get_finger_forces_output_port(),
                         system.get_finger_forces_input_port())
-        _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals)
+        _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
+                          planned_extrinsic)
         return system
 
     estimator_system = add_estimator("force_estimator", estimator)
@@ -107,18 +115,29 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                          force_planner=planner_system, admittance_controller=controller)
 
 
-def _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals):
+def _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
+                      planned: PlannedContacts | None = None):
+    """Connects the sensed contacts and the extrinsic ones: constant, or (`planned`)
+    following the planned contacts in time."""
     builder.Connect(sensor.get_contact_points_output_port(),
                     system.get_contact_points_input_port())
     builder.Connect(sensor.get_contact_normals_output_port(),
                     system.get_contact_normals_input_port())
     builder.Connect(sensor.get_in_contact_output_port(), system.get_in_contact_input_port())
     builder.Connect(pose.get_pose_output_port(), system.get_X_WO_input_port())
-    if len(extrinsic_points):
-        for values, port in ((extrinsic_points, system.get_extrinsic_points_input_port()),
-                             (extrinsic_normals, system.get_extrinsic_normals_input_port())):
-            source = builder.AddSystem(ConstantVectorSource(values.ravel()))
-            builder.Connect(source.get_output_port(), port)
+    if not len(extrinsic_points):
+        return
+    ports = (system.get_extrinsic_points_input_port(),
+             system.get_extrinsic_normals_input_port())
+    if planned is None:
+        for values, port in zip((extrinsic_points, extrinsic_normals), ports):
+            builder.Connect(builder.AddSystem(ConstantVectorSource(values.ravel()))
+                            .get_output_port(), port)
+        return
+    for values, port in zip((planned.extrinsic_points, planned.extrinsic_normals), ports):
+        samples = np.reshape(values, (len(planned.times), -1)).T
+        trajectory = PiecewisePolynomial.FirstOrderHold(planned.times, samples)
+        builder.Connect(builder.AddSystem(TrajectorySource(trajectory)).get_output_port(), port)
 
 
 def _connect_finger_part(builder, output, input_port, num_extrinsic):

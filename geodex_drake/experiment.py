@@ -152,12 +152,18 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         plant.SetPositions(context, q)
         object_X.append(body.EvalPoseInWorld(context))
         hand_X.append(hand_root.CalcPoseInWorld(context))
+    object_R = np.array([X.rotation().matrix() for X in object_X])
+    angle = reference = None
+    if scenario.pivot is not None:
+        from geodex_drake.pivot import ObjectAngle, ReferenceAngle
+        angle = ObjectAngle(scenario.pivot, object_R[0], object_R)
+        reference = ReferenceAngle(scenario.pivot, times)
     return ExperimentResult(
         scenario=scenario.name, feedback=scenario.feedback, seed=scenario.random_seed,
         fingers=list(scenario.grasp.fingers), times=times, desired=forces("desired"),
         estimated=forces("estimated"), raw=forces("raw"), true=forces("true"),
         object_position=np.array([X.translation() for X in object_X]),
-        object_rotation=np.array([X.rotation().matrix() for X in object_X]),
+        object_rotation=object_R, object_angle_deg=angle, object_angle_reference_deg=reference,
         hand_position=np.array([X.translation() for X in hand_X]),
         hand_rotation=np.array([X.rotation().matrix() for X in hand_X]),
         planner_status=data["planner_status"].data()[0],
@@ -203,9 +209,30 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
                                        and lift >= spec.min_lift_fraction * spec.lift_height)
     still = (displacement is not None and displacement <= spec.max_displacement
              and (spec.max_rotation is None or rotation <= spec.max_rotation))
-    return {"force_error_N": error(result.observed), "force_error_true_N": error(result.true),
-            "object_rotation_deg": rotation, "object_displacement_m": displacement,
-            "lift_m": lift, "success": bool(still and lifted)}
+    metrics = {"force_error_N": error(result.observed), "force_error_true_N": error(result.true),
+               "object_rotation_deg": rotation, "object_displacement_m": displacement,
+               "lift_m": lift, "success": bool(still and lifted)}
+    if scenario.pivot is not None:
+        metrics.update(pivot_metrics(result, scenario))
+    return metrics
+
+
+def pivot_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
+    """A pivot's figures: angle_rms_deg, the RMS of the angle's error from the reference
+    from metrics.convergence_time on [deg]; final_angle_error_deg, its error at the end;
+    pivot_slip_m, how far the pivot point moved from its start at most [m]; success, both
+    within the scenario's bounds (metrics.max_angle_rms, max_pivot_slip if judged)."""
+    spec = scenario.metrics
+    error = result.object_angle_deg - result.object_angle_reference_deg
+    late = result.times >= spec.convergence_time
+    rms = float(np.sqrt(np.mean(error[late] ** 2))) if late.any() else None
+    p_WP = result.object_position + np.einsum("kij,j->ki", result.object_rotation,
+                                              np.asarray(scenario.pivot.point, dtype=float))
+    slip = float(np.max(np.linalg.norm(p_WP - p_WP[0], axis=1)))
+    return {"angle_rms_deg": rms, "final_angle_error_deg": float(abs(error[-1])),
+            "pivot_slip_m": slip,
+            "success": bool(rms is not None and rms <= spec.max_angle_rms
+                            and (spec.max_pivot_slip is None or slip <= spec.max_pivot_slip))}
 
 
 _SUMMARY_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
@@ -216,7 +243,8 @@ _SUMMARY_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
                   lambda v: f"{1000 * v:.1f}"),
                  ("lift [cm]", "lift_m", lambda v: f"{100 * v:.1f}"),
                  ("angle RMS error [deg]", "angle_rms_deg", lambda v: f"{v:.2f}"),
-                 ("final angle error [deg]", "final_angle_error_deg", lambda v: f"{v:.2f}")]
+                 ("final angle error [deg]", "final_angle_error_deg", lambda v: f"{v:.2f}"),
+                 ("pivot slip [mm]", "pivot_slip_m", lambda v: f"{1000 * v:.1f}")]
 
 
 def FormatSummary(results) -> str:

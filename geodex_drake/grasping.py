@@ -55,7 +55,7 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
                contact_normals_O, squeeze: float = 0.0005, pad_alignment: float = 0.35,
                hand_direction_W=(0.0, 0.0, -1.0), hand_alignment: float = 0.6,
                clearance: float = 0.03, nominal=None, attempts: int = 10,
-               hand_model_instance=None) -> np.ndarray:
+               fixed_position_indices=(), hand_model_instance=None) -> np.ndarray:
     """Plant positions q (arm and hand; the object stays where `plant_context` has it)
     that put each finger's skin on its contact point, `squeeze` [m] deep, with its pad
     normal (+x of the fingertip frame) within `pad_alignment` [rad] of the contact normal,
@@ -65,7 +65,8 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
 
     contact_points_O, contact_normals_O: (k, 3) in the object body's frame O, normals
     into the object. Minimises the distance to `nominal` (default: the positions in
-    `plant_context`). Raises RuntimeError if the IK fails.
+    `plant_context`). The positions at `fixed_position_indices` (e.g. the arm's) stay
+    at their values in `plant_context`. Raises RuntimeError if the IK fails.
     """
     hand = (hand_model_instance if hand_model_instance is not None
             else plant.GetModelInstanceByName("allegro_hand"))
@@ -88,8 +89,9 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
                                             pad_alignment)
     hand_root = plant.GetFrameByName("hand_root", hand)
     world = plant.world_frame()
-    ik.AddAngleBetweenVectorsConstraint(world, np.asarray(hand_direction_W, float),
-                                        hand_root, [0.0, 0.0, 1.0], 0.0, hand_alignment)
+    if hand_alignment < np.pi:  # (pi: any direction)
+        ik.AddAngleBetweenVectorsConstraint(world, np.asarray(hand_direction_W, float),
+                                            hand_root, [0.0, 0.0, 1.0], 0.0, hand_alignment)
     # Every fingertip, and the palm, clear of the table top (W z = 0).
     high = np.full(3, np.inf)
     for finger in FINGERTIP_FRAMES:
@@ -99,7 +101,8 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     ik.AddPositionConstraint(hand_root, np.zeros(3), world, [-np.inf, -np.inf, 0.06], high)
     # The object does not move.
     q_now = plant.GetPositions(plant_context)
-    body_q = _free_body_position_indices(plant, object_body)
+    body_q = np.r_[_free_body_position_indices(plant, object_body),
+                   np.asarray(fixed_position_indices, dtype=int)]
     prog = ik.get_mutable_prog()
     prog.AddBoundingBoxConstraint(q_now[body_q], q_now[body_q], q[body_q])
     q_nominal = q_now if nominal is None else np.asarray(nominal, dtype=float)
@@ -115,8 +118,10 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
         result = Solve(prog)
         if result.is_success():
             return result.GetSolution(q)
+    violated = ", ".join(sorted({name.split("[")[0] for name in
+                                 result.GetInfeasibleConstraintNames(prog)})) or "none named"
     raise RuntimeError(f"no grasp with {list(fingers)} found by IK in {attempts} attempts "
-                       f"({result.get_solution_result().name})")
+                       f"({result.get_solution_result().name}; violated: {violated})")
 
 
 def _free_body_position_indices(plant, body) -> np.ndarray:

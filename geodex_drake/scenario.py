@@ -12,6 +12,7 @@ over the file's entry, e.g. from the command line's `--set planner.min_force=1.0
 import dataclasses as dc
 from pathlib import Path
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
@@ -63,6 +64,33 @@ class ArmMotion:
 
 
 @dc.dataclass
+class PivotSpec:
+    """A pivot of the object about an axis through a point where it touches the table
+    (paper IV-C: the cube about its edge, the screwdriver about its tip).
+
+    axis: the rotation axis in W. point: the pivot p_OP in the object frame O [m].
+    start_angle, end_angle [deg]: the object's angle about the axis at the start (as the
+    models place it) and at the end; it moves between them over `times` [s] (start, end),
+    smoothly (zero speed at both ends). arm_fraction: the hand's base (the arm's flange)
+    turns about the axis by this fraction of the motion; the fingers do the rest.
+    extrinsic_points: p_OE of the object's contacts with the table, in O [m]; their
+    normals are the table's (W +z). steps: samples of the planned force trajectory;
+    waypoints: inverse-kinematics waypoints of the arm and the fingers along it;
+    pad_alignment [rad]: as the grasp's, for the fingers' waypoints along the turn."""
+
+    axis: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    point: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    start_angle: float = 0.0
+    end_angle: float = 0.0
+    times: list[float] = dc.field(default_factory=lambda: [0.0, 1.0])
+    arm_fraction: float = 1.0
+    extrinsic_points: list[list[float]] = dc.field(default_factory=list)
+    steps: int = 60
+    waypoints: int = 8
+    pad_alignment: float = 0.8
+
+
+@dc.dataclass
 class HandGains:
     """The hand's joint PD gains, for every Allegro joint: p [N*m/rad], d [N*m*s/rad].
     None keeps the model's (models/allegro: p 3.0, d 0.1)."""
@@ -78,7 +106,10 @@ class MetricsSpec:
     more than max_rotation [deg] (None: not judged, e.g. a sphere, which may roll about
     a pinch axis) nor move relative to it by more than max_displacement [m].
     lift_height [m]: how far the object must follow the flange up (at least
-    min_lift_fraction of it) for a grasp to succeed (0: no lift)."""
+    min_lift_fraction of it) for a grasp to succeed (0: no lift).
+    Pivots: the angle's RMS error from convergence_time on must stay under
+    max_angle_rms [deg], and the pivot point within max_pivot_slip [m] of its start
+    (None: not judged)."""
 
     convergence_time: float = 2.0
     hold_start: float = 1.0
@@ -87,6 +118,8 @@ class MetricsSpec:
     max_displacement: float = 0.01
     lift_height: float = 0.05
     min_lift_fraction: float = 0.8
+    max_angle_rms: float = 2.0
+    max_pivot_slip: float | None = 0.01
 
 
 @dc.dataclass
@@ -110,6 +143,7 @@ class Scenario:
     planner: ForcePlannerParams = dc.field(default_factory=ForcePlannerParams)
     admittance: AdmittanceParams = dc.field(default_factory=AdmittanceParams)
     hand_gains: HandGains = dc.field(default_factory=HandGains)
+    pivot: PivotSpec | None = None
     camera_position: list[float] = dc.field(default_factory=lambda: [1.0, 0.6, 0.5])
     camera_target: list[float] = dc.field(default_factory=lambda: [0.55, 0.0, 0.05])
     name: str = ""
@@ -125,6 +159,19 @@ class Scenario:
             raise ValueError(f"grasp.fingers, grasp.contact_points and grasp.contact_normals "
                              f"must have one entry per finger, got {len(grasp.fingers)}, "
                              f"{len(grasp.contact_points)} and {len(grasp.contact_normals)}")
+        if self.pivot is not None:
+            pivot = self.pivot
+            if not (len(pivot.times) == 2 and pivot.times[0] < pivot.times[1]):
+                raise ValueError(f"pivot.times must be [start, end] with start < end, got "
+                                 f"{pivot.times!r}")
+            if not np.linalg.norm(pivot.axis) > 0:
+                raise ValueError(f"pivot.axis must be nonzero, got {pivot.axis!r}")
+            if not 0 <= pivot.arm_fraction <= 1:
+                raise ValueError(f"pivot.arm_fraction must be in [0, 1], got "
+                                 f"{pivot.arm_fraction!r}")
+            if pivot.steps < 2 or pivot.waypoints < 2:
+                raise ValueError(f"pivot.steps and pivot.waypoints must be >= 2, got "
+                                 f"{pivot.steps!r} and {pivot.waypoints!r}")
         if len(self.arm_motion.times) != len(self.arm_motion.offsets):
             raise ValueError("arm_motion.times and arm_motion.offsets must have the same length")
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):

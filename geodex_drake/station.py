@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.math import RotationMatrix
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
@@ -64,12 +64,23 @@ def _BuildStation(scenario: Scenario, *, meshcat=None) -> Station:
 
     q0 = _grasp_positions(plant, object_body, scenario)
     plant.SetDefaultPositions(q0)
-    arm_trajectory = _arm_trajectory(plant, q0, scenario)
+    hand_reference = planned_contacts = None
+    if scenario.pivot is None:
+        arm_trajectory = _arm_trajectory(plant, q0, scenario)
+    else:
+        arm_trajectory, hand_reference, planned_contacts = _pivot_motion(
+            plant, object_body, q0, scenario)
 
     systems = AddGeodexControl(
         builder, plant, object_body=object_body, object_params=scenario.object_params,
         tactile=scenario.tactile, estimator=scenario.estimator, planner=scenario.planner,
-        admittance=scenario.admittance, feedback=scenario.feedback)
+        admittance=scenario.admittance, feedback=scenario.feedback,
+        planned_contacts=planned_contacts)
+    if hand_reference is not None:
+        reference = builder.AddNamedSystem(
+            "hand_reference", TrajectorySource(hand_reference, output_derivative_order=1))
+        builder.Connect(reference.get_output_port(),
+                        systems.admittance_controller.get_hand_reference_state_input_port())
     arm = plant.GetModelInstanceByName(ARM)
     source = builder.AddNamedSystem("arm_trajectory",
                                     TrajectorySource(arm_trajectory, output_derivative_order=1))
@@ -118,41 +129,103 @@ def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:
 def _arm_trajectory(plant, q0, scenario: Scenario) -> PiecewisePolynomial:
     """The arm's joint positions over time: the flange passes through scenario.arm_motion's
     offsets from its grasp pose, orientation kept, by IK at each waypoint."""
+    X_WF0 = _flange_pose(plant, q0)
+    poses = [RigidTransform(X_WF0.rotation(), X_WF0.translation() + np.asarray(offset, float))
+             for offset in scenario.arm_motion.offsets]
+    return _smooth(scenario.arm_motion.times, _arm_positions(plant, q0, poses))
+
+
+def _flange_pose(plant, q) -> RigidTransform:
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    return plant.GetFrameByName(FLANGE, plant.GetModelInstanceByName(ARM)).CalcPoseInWorld(
+        context)
+
+
+def _arm_positions(plant, q0, flange_poses) -> list[np.ndarray]:
+    """The arm's joint positions (actuator order) that put the flange at each pose, by IK
+    from one pose to the next; q0's where the pose is q0's."""
     arm = plant.GetModelInstanceByName(ARM)
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q0)
     flange = plant.GetFrameByName(FLANGE, arm)
-    X_WF0 = flange.CalcPoseInWorld(context)
+    X_WF0 = _flange_pose(plant, q0)
     arm_q = _actuated_position_indices(plant, arm)
     others = np.setdiff1d(np.arange(plant.num_positions()), arm_q)
-    columns = []
-    previous = q0
-    for offset in scenario.arm_motion.offsets:
-        if not np.any(offset):
+    columns, previous = [], q0
+    for X_WF in flange_poses:
+        if X_WF.IsNearlyEqualTo(X_WF0, 1e-12):
             columns.append(q0[arm_q])
             continue
         ik = InverseKinematics(plant, context, with_joint_limits=True)
         q = ik.q()
-        p = X_WF0.translation() + np.asarray(offset, dtype=float)
+        p = X_WF.translation()
         ik.AddPositionConstraint(flange, np.zeros(3), plant.world_frame(), p - 1e-5, p + 1e-5)
         ik.AddOrientationConstraint(flange, RotationMatrix(), plant.world_frame(),
-                                    X_WF0.rotation(), 1e-4)
+                                    X_WF.rotation(), 1e-4)
         prog = ik.get_mutable_prog()
         prog.AddBoundingBoxConstraint(q0[others], q0[others], q[others])
         prog.AddQuadraticErrorCost(np.eye(len(q)), previous, q)
         prog.SetInitialGuess(q, previous)
         result = Solve(prog)
         if not result.is_success():
-            raise RuntimeError(f"arm_motion: the flange cannot reach offset {offset} by IK")
+            offset = X_WF.translation() - X_WF0.translation()
+            raise RuntimeError(f"the flange cannot reach {np.round(offset, 4).tolist()} from its "
+                               f"grasp pose (turned {_turn_deg(X_WF0, X_WF):.1f} deg) by IK")
         previous = result.GetSolution(q)
         columns.append(previous[arm_q])
-    times = np.asarray(scenario.arm_motion.times, dtype=float)
+    return columns
+
+
+def _turn_deg(X_a, X_b) -> float:
+    return float(np.degrees(X_a.rotation().InvertAndCompose(X_b.rotation())
+                            .ToAngleAxis().angle()))
+
+
+def _smooth(times, columns) -> PiecewisePolynomial:
+    """A shape-preserving cubic through the columns: no overshoot, and zero velocity
+    wherever the motion pauses, so it starts and stops smoothly."""
+    times = np.asarray(times, dtype=float)
     if len(times) == 1:  # hold still
         times, columns = np.array([0.0, 1.0]), [columns[0], columns[0]]
-    # Shape-preserving cubic: no overshoot, and zero velocity wherever the motion
-    # pauses, so the lift starts and stops smoothly.
     return PiecewisePolynomial.CubicShapePreserving(times, np.column_stack(columns),
                                                     zero_end_point_derivatives=True)
+
+
+def _pivot_motion(plant, object_body, q0, scenario: Scenario):
+    """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle),
+    the fingers' reference (the grasp's contacts kept on the turning object, by IK with
+    the arm on its path) and the planned contacts."""
+    from geodex_drake.pivot import PlannedPivotContacts, ReferenceAngle, TurnAboutPivot
+    spec = scenario.pivot
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    X_WO0 = object_body.EvalPoseInWorld(context)
+    X_WF0 = _flange_pose(plant, q0)
+    times = np.r_[0.0, np.linspace(spec.times[0], spec.times[1], spec.waypoints)]
+    turns = ReferenceAngle(spec, times) - spec.start_angle
+    arm_columns = _arm_positions(plant, q0, [
+        TurnAboutPivot(spec, X_WO0, spec.arm_fraction * turn) @ X_WF0 for turn in turns])
+    arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
+    hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
+    hand_columns, q = [], q0.copy()
+    grasp = scenario.grasp
+    for turn, arm_column in zip(turns, arm_columns):
+        if spec.arm_fraction == 1.0:  # the hand's base does it all; the fingers hold
+            hand_columns.append(q0[hand_q])
+            continue
+        q = q.copy()
+        q[arm_q] = arm_column
+        plant.SetPositions(context, q)
+        plant.SetFreeBodyPose(context, object_body, TurnAboutPivot(spec, X_WO0, turn) @ X_WO0)
+        q = SolveGrasp(plant, context, object_body=object_body, fingers=grasp.fingers,
+                       contact_points_O=grasp.contact_points,
+                       contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
+                       pad_alignment=spec.pad_alignment, hand_direction_W=grasp.hand_direction,
+                       hand_alignment=np.pi, nominal=q, fixed_position_indices=arm_q,
+                       clearance=0.0)
+        hand_columns.append(q[hand_q])
+    return (_smooth(times, arm_columns), _smooth(times, hand_columns),
+            PlannedPivotContacts(scenario, X_WO0))
 
 
 def _actuated_position_indices(plant, instance) -> np.ndarray:

@@ -15,7 +15,8 @@ def test_scenarios_lists_each_with_a_line():
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert [line.split()[0] for line in lines] == ["wrench_grasp", "sphere_pinch",
-                                                   "cylinder_grasp"]
+                                                   "cylinder_grasp", "cube_pivot",
+                                                   "screwdriver_pivot"]
     assert lines[0].split(None, 1)[1].startswith("3-finger grasp of a 0.3 kg wrench")
 
 

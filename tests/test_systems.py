@@ -77,7 +77,9 @@ def test_estimator_raw_baseline_and_too_few_contacts():
     raw.get_in_contact_input_port().FixValue(context, [1.0, 0, 0, 0])
     update = raw.EvalUniquePeriodicDiscreteUpdate(context)
     assert update.get_vector(1).value()[0] == Status.TOO_FEW_CONTACTS
-    np.testing.assert_array_equal(update.get_vector(0).value(), 0.0)
+    # One finger: its raw reading, the others zero.
+    np.testing.assert_allclose(update.get_vector(0).value()[:3], READINGS[0] * N[0], atol=1e-12)
+    np.testing.assert_array_equal(update.get_vector(0).value()[3:], 0.0)
 
 
 def test_estimator_reports_degenerate_contacts():
@@ -255,7 +257,7 @@ def test_one_admittance_update_is_K_inverse_J_transpose_e(hand_plant):
     desired[0:3] = [5.0, 5.0, 5.0]    # thumb: not in contact, so ignored
     controller.get_desired_forces_input_port().FixValue(context, desired)
     controller.get_observed_forces_input_port().FixValue(context, observed)
-    controller.get_in_contact_input_port().FixValue(context, [0, 1, 0, 0])
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])  # middle: e = 0
     controller.get_plant_state_input_port().FixValue(context, x)
     frame = hand_plant.GetFrameByName("index_tip")
     J = hand_plant.CalcJacobianTranslationalVelocity(
@@ -280,7 +282,7 @@ def test_admittance_rate_limit_and_joint_limits(hand_plant):
     desired[3:6] = [50.0, 0, 0]
     controller.get_desired_forces_input_port().FixValue(context, desired)
     controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
-    controller.get_in_contact_input_port().FixValue(context, [0, 1, 0, 0])
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
     controller.get_plant_state_input_port().FixValue(context, x)
     q0 = controller.desired_positions(context)
     step = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()[:16] - q0
@@ -290,6 +292,24 @@ def test_admittance_rate_limit_and_joint_limits(hand_plant):
     controller.SetDesiredPositions(context, q_near_limit)
     after = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()[:16]
     assert after[1] == pytest.approx(1.61)
+
+
+def test_admittance_follows_a_hand_reference(hand_plant):
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(period=0.01))
+    context = controller.CreateDefaultContext()
+    x = hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext())
+    for port, value in ((controller.get_desired_forces_input_port(), np.zeros(12)),
+                        (controller.get_observed_forces_input_port(), np.zeros(12)),
+                        (controller.get_in_contact_input_port(), [1, 1, 1, 1]),
+                        (controller.get_plant_state_input_port(), x)):
+        port.FixValue(context, value)
+    q0 = controller.desired_positions(context)
+    unreferenced = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+    np.testing.assert_array_equal(unreferenced, np.r_[q0, np.zeros(16)])
+    v_ref = np.linspace(-0.5, 0.5, 16)
+    controller.get_hand_reference_state_input_port().FixValue(context, np.r_[q0, v_ref])
+    after = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+    np.testing.assert_allclose(after, np.r_[q0 + 0.01 * v_ref, v_ref], atol=1e-15)
 
 
 def test_admittance_closes_a_finger_that_does_not_touch(hand_plant):
@@ -304,6 +324,24 @@ def test_admittance_closes_a_finger_that_does_not_touch(hand_plant):
     step = controller.joint_step(context)
     assert step[1] > 0 and step[2] > 0  # index flexes toward its pad side
     assert np.count_nonzero(step) == np.count_nonzero(step[:4])
+
+
+def test_a_lone_touching_finger_holds_while_the_other_closes(hand_plant):
+    params = AdmittanceParams(closing_force=1.0, fingers=["thumb", "index"])
+    controller = AdmittanceController(hand_plant, params=params)
+    context = controller.CreateDefaultContext()
+    desired = np.zeros(12)
+    desired[3:6] = [2.0, 0.0, 0.0]  # the index should push, but touches alone
+    controller.get_desired_forces_input_port().FixValue(context, desired)
+    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 0, 0])
+    controller.get_plant_state_input_port().FixValue(
+        context, hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext()))
+    step = controller.joint_step(context)
+    assert np.all(step[:4] == 0.0)       # the index (joints 0-3) holds
+    assert np.max(np.abs(step[12:])) > 0  # the thumb (joints 12-15) closes
+    controller.get_in_contact_input_port().FixValue(context, [1, 1, 0, 0])
+    assert np.max(np.abs(controller.joint_step(context)[:4])) > 0  # both touch: it pushes
 
 
 @pytest.mark.parametrize("params, pattern", [
@@ -332,7 +370,7 @@ def test_damped_least_squares_moves_the_fingertip_along_its_force_error(hand_pla
     desired[3:6] = [1.0, 0.5, -0.5]
     controller.get_desired_forces_input_port().FixValue(context, desired)
     controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
-    controller.get_in_contact_input_port().FixValue(context, [0, 1, 0, 0])
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
     step = controller.joint_step(context)
     J = hand_plant.CalcJacobianTranslationalVelocity(
         plant_context, JacobianWrtVariable.kV, hand_plant.GetFrameByName("index_tip"),

@@ -21,7 +21,8 @@ class AdmittanceParams:
     max_joint_speed [rad/s]: the rate limit, |dq| <= max_joint_speed * period.
     closing_force [N]: a finger of the grasp that does not touch is driven as if by this
     force error along its pad normal (+x of its fingertip frame), closing toward
-    contact; 0 holds it. fingers: the fingers driven by force error.
+    contact; 0 holds it. While fewer than two fingers of the grasp touch, the touching
+    ones hold. fingers: the fingers driven by force error.
     law: "jacobian_transpose" (the paper's dq = K^-1 J^T e) or "damped_least_squares":
     dq = J^T (J J^T + damping^2 I)^-1 (compliance e), which moves each fingertip along
     its force error [compliance: m/N per update; damping: m], where J^T e also moves it
@@ -49,6 +50,7 @@ class AdmittanceController(LeafSystem):
         - observed_forces_W
         - in_contact
         - plant_state
+        - hand_reference_state (optional)
         output_ports:
         - hand_desired_state
 
@@ -59,8 +61,12 @@ class AdmittanceController(LeafSystem):
     in_contact: (4,) 1 where the finger touches.
     plant_state: the plant's full state [q; v] (plant.get_state_output_port()); the
         Jacobians need the arm's configuration as well as the hand's.
-    hand_desired_state: (2 n_hand,) [q_d; 0] in the hand's actuator order, for
-        plant.get_desired_state_input_port(hand) [rad, rad/s].
+    hand_reference_state: (2 n_hand,) [q_ref; v_ref], a planned motion of the hand's
+        joints (e.g. the fingers' part of a pivot) [rad, rad/s]; optional. When
+        connected, each update also moves q_d by v_ref * period, and v_d = v_ref.
+    hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
+        plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
+        reference.
 
     J is the translational Jacobian of each fingertip frame origin, in W, with respect to
     the hand's joint velocities. A force error e (the finger should push harder along
@@ -103,8 +109,9 @@ class AdmittanceController(LeafSystem):
         self._in_contact = self.DeclareVectorInputPort("in_contact", n)
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities())
+        self._reference = self.DeclareVectorInputPort("hand_reference_state", 2 * n_hand)
         self._n_hand = n_hand
-        # The state is the desired state [q_d; v_d], with v_d = 0.
+        # The state is the desired state [q_d; v_d] (v_d = 0 without a reference).
         self._desired_state = self.DeclareDiscreteState(np.r_[default_q, np.zeros(n_hand)])
         self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
         self._output = self.DeclareStateOutputPort("hand_desired_state", self._desired_state)
@@ -114,6 +121,7 @@ class AdmittanceController(LeafSystem):
     def get_observed_forces_input_port(self): return self._observed_forces
     def get_in_contact_input_port(self): return self._in_contact
     def get_plant_state_input_port(self): return self._plant_state
+    def get_hand_reference_state_input_port(self): return self._reference
     def get_hand_desired_state_output_port(self): return self._output
 
     def SetDesiredPositions(self, context, q_d) -> None:
@@ -138,8 +146,13 @@ class AdmittanceController(LeafSystem):
         touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))
+        # Force control starts when two fingers of the grasp touch; until then a lone
+        # touching finger holds (pushing alone, it would shove the object away).
+        grasping = np.count_nonzero(touching[self._finger_indices]) >= 2
         for finger, frame in zip(self._finger_indices, self._frames):
             if touching[finger]:
+                if not grasping:
+                    continue
                 e = error[finger]
             elif self._params.closing_force > 0:
                 R_WF = frame.CalcRotationMatrixInWorld(self._scratch_plant_context)
@@ -163,6 +176,9 @@ class AdmittanceController(LeafSystem):
     def _update(self, context, discrete_state):
         step_limit = self._params.max_joint_speed * self._params.period
         dq = np.clip(self.joint_step(context), -step_limit, step_limit)
+        v_d = np.zeros(self._n_hand)
+        if self._reference.HasValue(context):
+            v_d = np.asarray(self._reference.Eval(context))[self._n_hand:]
+            dq = dq + v_d * self._params.period
         q_d = np.clip(self.desired_positions(context) + dq, self._lower, self._upper)
-        discrete_state.get_mutable_vector(self._desired_state).SetFromVector(
-            np.r_[q_d, np.zeros(self._n_hand)])
+        discrete_state.get_mutable_vector(self._desired_state).SetFromVector(np.r_[q_d, v_d])

@@ -56,9 +56,10 @@ class ForceEstimator(ContactInputs, LeafSystem):
     estimated_forces_W: (3 (4 + num_extrinsic),) the estimated force ON the object at each
         finger (zero for a finger that does not touch or is not in the grasp), then at
         each extrinsic contact, in W [N]. It balances the object's weight exactly.
-    status: (1,) a `Status`: OK; TOO_FEW_CONTACTS (fewer than two fingers touch: the
-        output is zero); DEGENERATE (the contacts cannot balance the weight: the output is
-        the raw readings along the normals).
+    status: (1,) a `Status`: OK; TOO_FEW_CONTACTS (fewer than two fingers touch) or
+        DEGENERATE (the contacts cannot balance the weight): then the output is the raw
+        readings along the normals, so that a controller does not push a lone finger
+        ever harder against a zero estimate.
 
     The estimate is recomputed every `period` from the inputs and held in discrete state.
     """
@@ -100,7 +101,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
         raw = scatter_forces(readings[touching, None] * normals[touching], touching,
                              self._num_extrinsic)
         if len(touching) < 2:
-            return np.zeros_like(raw), Status.TOO_FEW_CONTACTS
+            return raw, Status.TOO_FEW_CONTACTS
         if self._params.method == "raw":
             return raw, Status.OK
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,

@@ -1,0 +1,71 @@
+"""Pivoting (paper IV-C): the object turns about an axis through a point where it touches
+the table, e.g. the cube about its edge, the screwdriver about its tip.
+
+The reference is the object's angle about the axis over time (PivotSpec); from it come
+the object's planned poses, the contacts the force planner plans along (PlannedContacts),
+and the rigid motion the hand's base follows for part of the turn.
+"""
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.math import RigidTransform, RotationMatrix
+
+from geodex_drake.scenario import PivotSpec, Scenario
+from geodex_drake.systems.force_planner import PlannedContacts
+
+TABLE_NORMAL_W = np.array([0.0, 0.0, 1.0])
+
+
+def _unit_axis(spec: PivotSpec) -> np.ndarray:
+    axis = np.asarray(spec.axis, dtype=float)
+    return axis / np.linalg.norm(axis)
+
+
+def ReferenceAngle(spec: PivotSpec, t) -> np.ndarray:
+    """The planned angle [deg] at times t [s]: start_angle until times[0], end_angle from
+    times[1], a smoothstep (zero speed at both ends) between."""
+    t0, t1 = spec.times
+    u = np.clip((np.asarray(t, dtype=float) - t0) / (t1 - t0), 0.0, 1.0)
+    return spec.start_angle + (spec.end_angle - spec.start_angle) * u * u * (3 - 2 * u)
+
+
+def TurnAboutPivot(spec: PivotSpec, X_WO0: RigidTransform, angle_deg: float) -> RigidTransform:
+    """The rigid motion X (in W) that turns by angle_deg about the pivot axis through the
+    pivot point of the object at X_WO0: a pose X_WA becomes X @ X_WA."""
+    p_WP = X_WO0 @ np.asarray(spec.point, dtype=float)
+    R = RotationMatrix(AngleAxis(np.radians(angle_deg), _unit_axis(spec)))
+    return RigidTransform(R, p_WP - R @ p_WP)
+
+
+def ObjectAngle(spec: PivotSpec, R_WO0, R_WO) -> np.ndarray:
+    """The object's angle about the pivot axis [deg]: start_angle plus the twist about
+    the axis of each R_WO (K, 3, 3) relative to R_WO0 (swing-twist decomposition)."""
+    axis = _unit_axis(spec)
+    angles = []
+    for R in np.reshape(R_WO, (-1, 3, 3)):
+        q = RotationMatrix(R @ np.asarray(R_WO0).T).ToQuaternion()
+        angles.append(2 * np.arctan2(np.dot(q.xyz(), axis), q.w()))
+    angles = np.unwrap(np.array(angles))
+    return spec.start_angle + np.degrees(angles)
+
+
+def PlannedPivotContacts(scenario: Scenario, X_WO0: RigidTransform) -> PlannedContacts:
+    """The contacts along the reference (the fingers where the grasp puts them on the
+    object, the table contacts at pivot.extrinsic_points), at pivot.steps times from the
+    start of the turn to its end, preceded by the start at t = 0."""
+    spec, grasp = scenario.pivot, scenario.grasp
+    times = np.r_[0.0, np.linspace(spec.times[0], spec.times[1], spec.steps)]
+    p_OC = np.asarray(grasp.contact_points, dtype=float)
+    n_O = np.asarray(grasp.contact_normals, dtype=float)
+    n_O = n_O / np.linalg.norm(n_O, axis=1, keepdims=True)
+    p_OE = np.reshape(np.asarray(spec.extrinsic_points, dtype=float), (-1, 3))
+    com_O = np.asarray(scenario.object_params.com, dtype=float)
+    poses = [TurnAboutPivot(spec, X_WO0, a - spec.start_angle) @ X_WO0
+             for a in ReferenceAngle(spec, times)]
+    return PlannedContacts(
+        times=times,
+        finger_points=np.array([(X @ p_OC.T).T for X in poses]),
+        finger_normals=np.array([(X.rotation() @ n_O.T).T for X in poses]),
+        extrinsic_points=np.array([(X @ p_OE.T).T.reshape(-1, 3) for X in poses]),
+        extrinsic_normals=np.tile(TABLE_NORMAL_W, (len(times), len(p_OE), 1)),
+        com=np.array([X @ com_O for X in poses]))
