@@ -19,6 +19,10 @@ wrench_grasp:
     contact_normals: [[0, 1, 0], [0, -1, 0], [0, -1, 0]]
     hand_direction: [0, 0, -1]
     hand_alignment: 1.5
+    # Found without the links' clearance check, and checked in simulation instead (only
+    # the fingertips touch the wrench); with the check the IK lands on a grasp in which
+    # the wrench turns 4.4 deg at the lift.
+    link_clearance: null
     nominal_positions:
       fr3_joint2: 0.5
       fr3_joint4: -1.9
@@ -139,16 +143,17 @@ cube_pivot:
     pad_alignment: 0.3
     hand_alignment: 3.0
     nominal_positions: *grasp_nominal
-  # About the vertical edge at the cube's (+x, +y) corner; the hand's base turns 3/4 of the
+  # About the vertical edge at the cube's (+x, +y) corner; the hand's base turns 0.85 of the
   # way (the paper's precomputed path does about 2/3), the fingers the rest (by inverse
-  # kinematics, which finds no finger motion for this grasp at 0.7 or less).
+  # kinematics with the links kept clear of the cube, which finds no finger motion for
+  # this grasp at 0.75 or less).
   pivot:
     axis: [0, 0, 1]
     point: [0.04, 0.04, -0.04]
     start_angle: 58.0
     end_angle: 30.0
     times: [2.0, 8.0]
-    arm_fraction: 0.75
+    arm_fraction: 0.85
     extrinsic_points: [[0.04, 0.04, -0.04], [-0.04, 0.04, -0.04], [-0.04, -0.04, -0.04],
                        [0.04, -0.04, -0.04]]
   # Judged by the angle's tracking (DESIGN.md); the pivot's slip is reported.
@@ -178,6 +183,7 @@ screwdriver_pivot:
     # weight: at the COM the plan has no room for the tip's friction.
     contact_points: [[0.20, -0.016, 0.0], [0.20, 0.016, 0.0]]
     contact_normals: [[0, 1, 0], [0, -1, 0]]
+    squeeze: 0.002  # held from the first instant: lying free it would fall onto its handle
     pad_alignment: 0.8
     hand_alignment: 1.5
     nominal_positions: *grasp_nominal

@@ -55,7 +55,8 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
                contact_normals_O, squeeze: float = 0.0005, pad_alignment: float = 0.35,
                hand_direction_W=(0.0, 0.0, -1.0), hand_alignment: float = 0.6,
                clearance: float = 0.03, nominal=None, attempts: int = 10,
-               fixed_position_indices=(), hand_model_instance=None) -> np.ndarray:
+               fixed_position_indices=(), link_clearance: float | None = None,
+               avoid_bodies=(), hand_model_instance=None) -> np.ndarray:
     """Plant positions q (arm and hand; the object stays where `plant_context` has it)
     that put each finger's skin on its contact point, `squeeze` [m] deep, with its pad
     normal (+x of the fingertip frame) within `pad_alignment` [rad] of the contact normal,
@@ -66,7 +67,11 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     contact_points_O, contact_normals_O: (k, 3) in the object body's frame O, normals
     into the object. Minimises the distance to `nominal` (default: the positions in
     `plant_context`). The positions at `fixed_position_indices` (e.g. the arm's) stay
-    at their values in `plant_context`. Raises RuntimeError if the IK fails.
+    at their values in `plant_context`. With `link_clearance` [m], every collision
+    geometry of the hand except the grasp's fingertip skins keeps that distance from the
+    object and from each body in `avoid_bodies` (e.g. the table); `plant_context` must
+    then belong to a Diagram with the plant's SceneGraph. Raises RuntimeError if the IK
+    fails.
     """
     hand = (hand_model_instance if hand_model_instance is not None
             else plant.GetModelInstanceByName("allegro_hand"))
@@ -99,6 +104,9 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
             ik.AddPositionConstraint(plant.GetFrameByName(FINGERTIP_FRAMES[finger], hand),
                                      np.zeros(3), world, [-np.inf, -np.inf, clearance], high)
     ik.AddPositionConstraint(hand_root, np.zeros(3), world, [-np.inf, -np.inf, 0.06], high)
+    if link_clearance is not None:
+        _keep_links_clear(ik, plant, plant_context, hand, fingers,
+                          [object_body, *avoid_bodies], link_clearance)
     # The object does not move.
     q_now = plant.GetPositions(plant_context)
     body_q = np.r_[_free_body_position_indices(plant, object_body),
@@ -122,6 +130,18 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
                                  result.GetInfeasibleConstraintNames(prog)})) or "none named"
     raise RuntimeError(f"no grasp with {list(fingers)} found by IK in {attempts} attempts "
                        f"({result.get_solution_result().name}; violated: {violated})")
+
+
+def _keep_links_clear(ik, plant, plant_context, hand, fingers, bodies, distance) -> None:
+    """Adds distance >= `distance` between the hand's collision geometries (but the
+    grasp's fingertip skins) and those of `bodies`."""
+    skins = {plant.GetBodyByName(FINGERTIP_FRAMES[f], hand).index() for f in fingers}
+    links = [g for index in plant.GetBodyIndices(hand) if index not in skins
+             for g in plant.GetCollisionGeometriesForBody(plant.get_body(index))]
+    others = [g for body in bodies for g in plant.GetCollisionGeometriesForBody(body)]
+    for link in links:
+        for other in others:
+            ik.AddDistanceConstraint((link, other), distance, np.inf)
 
 
 def _free_body_position_indices(plant, body) -> np.ndarray:

@@ -41,7 +41,9 @@ class GraspSpec:
     fingertip frame) and the contact normal. nominal_positions: joint name -> position
     [rad] that the inverse kinematics stays close to (the others: the plant's default).
     hand_direction, hand_alignment: the hand (hand_root's +z, toward the fingers) points
-    along hand_direction in W within hand_alignment [rad].
+    along hand_direction in W within hand_alignment [rad]. link_clearance [m]: the hand's
+    links (all but the grasp's fingertip skins) keep this distance from the object and the
+    table (None: not checked).
     """
 
     fingers: list[str] = dc.field(default_factory=lambda: ["thumb", "index", "middle"])
@@ -52,6 +54,7 @@ class GraspSpec:
     hand_direction: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, -1.0])
     hand_alignment: float = 0.6
     nominal_positions: dict[str, float] = dc.field(default_factory=dict)
+    link_clearance: float | None = 0.002
 
 
 @dc.dataclass

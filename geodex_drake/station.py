@@ -109,6 +109,41 @@ def _set_hand_gains(plant, gains) -> None:
             d=model.d if gains.d is None else gains.d))
 
 
+@dc.dataclass
+class _IkPlant:
+    """A copy of the scenario's plant in its own Diagram with a SceneGraph, so that the
+    grasp's inverse kinematics can keep the hand's links clear of the object and table."""
+
+    diagram: object
+    plant: object
+    context: object  # the diagram's; plant_context is the plant's in it
+    plant_context: object
+
+    @staticmethod
+    def build(scenario: Scenario) -> "_IkPlant":
+        builder = DiagramBuilder()
+        plant, _, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
+        ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+        plant.Finalize()
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        return _IkPlant(diagram, plant, context, plant.GetMyMutableContextFromRoot(context))
+
+    def solve_grasp(self, scenario: Scenario, q, **options) -> np.ndarray:
+        """SolveGrasp for the scenario's grasp from positions q (the object where q has it)."""
+        plant, grasp = self.plant, scenario.grasp
+        plant.SetPositions(self.plant_context, q)
+        table = [plant.GetBodyByName("table")] if plant.HasBodyNamed("table") else []
+        options = {"pad_alignment": grasp.pad_alignment,
+                   "hand_alignment": grasp.hand_alignment, **options}
+        return SolveGrasp(plant, self.plant_context,
+                          object_body=plant.GetBodyByName(scenario.object),
+                          fingers=grasp.fingers, contact_points_O=grasp.contact_points,
+                          contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
+                          hand_direction_W=grasp.hand_direction,
+                          link_clearance=grasp.link_clearance, avoid_bodies=table, **options)
+
+
 def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:
     """The plant's positions at the start: the object where the models put it, the arm
     and hand at the grasp (inverse kinematics)."""
@@ -118,12 +153,8 @@ def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:
         if not plant.HasJointNamed(name):
             raise ValueError(f"grasp.nominal_positions: no joint named {name!r}")
         nominal[plant.GetJointByName(name).position_start()] = value
-    grasp = scenario.grasp
-    return SolveGrasp(plant, context, object_body=object_body, fingers=grasp.fingers,
-                      contact_points_O=grasp.contact_points,
-                      contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
-                      pad_alignment=grasp.pad_alignment, hand_direction_W=grasp.hand_direction,
-                      hand_alignment=grasp.hand_alignment, nominal=nominal)
+    return _IkPlant.build(scenario).solve_grasp(scenario, plant.GetPositions(context),
+                                                nominal=nominal)
 
 
 def _arm_trajectory(plant, q0, scenario: Scenario) -> PiecewisePolynomial:
@@ -208,7 +239,7 @@ def _pivot_motion(plant, object_body, q0, scenario: Scenario):
     arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
     hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
     hand_columns, q = [], q0.copy()
-    grasp = scenario.grasp
+    ik = _IkPlant.build(scenario)
     for turn, arm_column in zip(turns, arm_columns):
         if spec.arm_fraction == 1.0:  # the hand's base does it all; the fingers hold
             hand_columns.append(q0[hand_q])
@@ -217,12 +248,9 @@ def _pivot_motion(plant, object_body, q0, scenario: Scenario):
         q[arm_q] = arm_column
         plant.SetPositions(context, q)
         plant.SetFreeBodyPose(context, object_body, TurnAboutPivot(spec, X_WO0, turn) @ X_WO0)
-        q = SolveGrasp(plant, context, object_body=object_body, fingers=grasp.fingers,
-                       contact_points_O=grasp.contact_points,
-                       contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
-                       pad_alignment=spec.pad_alignment, hand_direction_W=grasp.hand_direction,
-                       hand_alignment=np.pi, nominal=q, fixed_position_indices=arm_q,
-                       clearance=0.0)
+        q = ik.solve_grasp(scenario, plant.GetPositions(context), nominal=q,
+                           pad_alignment=spec.pad_alignment, hand_alignment=np.pi,
+                           fixed_position_indices=arm_q, clearance=0.0)
         hand_columns.append(q[hand_q])
     return (_smooth(times, arm_columns), _smooth(times, hand_columns),
             PlannedPivotContacts(scenario, X_WO0))

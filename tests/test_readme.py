@@ -1,6 +1,9 @@
 """The README's set-up commands are the ones CI runs."""
 
 import re
+import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,3 +40,18 @@ def test_readme_python_examples_run():
     assert len(blocks) >= 2
     for block in blocks:
         exec(compile(block, "README.md", "exec"), {})
+
+
+def test_readme_main_command_runs_in_short(tmp_path):
+    """The first set-up command's job, shortened to 0.3 s of simulated time."""
+    install_and_run, _ = setup_commands()
+    job = shlex.split(install_and_run.split("&&")[-1])
+    assert Path(job[0]).name == "geodex-drake" and job[1] == "run"
+    result = subprocess.run([sys.executable, "-m", "geodex_drake", *job[1:], "--duration", "0.3",
+                             "--quiet"], cwd=tmp_path, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "estimated (seed 0)" in result.stdout and "raw (seed 0)" in result.stdout
+    for feedback in ("estimated", "raw"):
+        assert (tmp_path / f"wrench_{feedback}.png").stat().st_size > 10_000
+        assert (tmp_path / f"wrench_{feedback}.html").stat().st_size > 100_000

@@ -27,8 +27,9 @@ def test_station_builds_with_named_subsystems(name):
     for finger, p_OC, n_O in zip(scenario.grasp.fingers, scenario.grasp.contact_points,
                                  scenario.grasp.contact_normals):
         p_WF = plant.GetFrameByName(f"{finger}_tip").CalcPoseInWorld(context).translation()
-        skin_point = X_WO.inverse() @ p_WF + 0.012 * np.asarray(n_O) / np.linalg.norm(n_O)
-        assert np.linalg.norm(skin_point - p_OC) < 1e-3
+        n_O = np.asarray(n_O) / np.linalg.norm(n_O)
+        skin_point = X_WO.inverse() @ p_WF + 0.012 * n_O  # `squeeze` deep in the object
+        assert np.linalg.norm(skin_point - (p_OC + scenario.grasp.squeeze * n_O)) < 2e-4  # IK: 1e-4 a side
 
 
 @pytest.mark.parametrize("feedback", ["estimated", "raw"])
