@@ -7,7 +7,7 @@ and the rigid motion the hand's base follows for part of the turn.
 """
 
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis, Quaternion
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
 from geodex_drake.scenario import PivotSpec, Scenario
