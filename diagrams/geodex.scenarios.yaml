@@ -93,7 +93,9 @@ sphere_pinch:
             max_rotation: null, max_displacement: 0.002}
   object_params: {mass: 0.082, com: [0, 0, 0], finger_friction: 0.8}
   planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.005, replan_angle: 0.2}
-  admittance: {closing_force: 1.0, stiffness: 30.0}
+  # The stiff hand of wrench_grasp: at the model's p 3 the sphere moved 4.9 mm in the hand.
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 1.0, stiffness: 500.0}
   camera_position: [0.8, 0.4, 0.3]
   camera_target: [0.55, 0.0, 0.05]
 
@@ -120,7 +122,9 @@ cylinder_grasp:
   metrics: {convergence_time: 2.0, hold_start: 1.5, lift_end: 6.0, lift_height: 0.05}
   object_params: {mass: 0.36, com: [0, 0, 0], finger_friction: 0.8}
   planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.005, replan_angle: 0.2}
-  admittance: {closing_force: 1.0, stiffness: 30.0}
+  # The stiff hand of wrench_grasp: at the model's p 3 the can turned 6.5 deg at the lift.
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 1.0, stiffness: 500.0}
   camera_position: [0.9, 0.5, 0.4]
   camera_target: [0.55, 0.0, 0.06]
 

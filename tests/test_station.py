@@ -58,6 +58,7 @@ def test_hand_gains_override_the_models_joint_pd():
                                       for i in plant.GetJointActuatorIndices(instance))]
                 for instance in (hand, arm)]
 
-    (hand, arm), (stiff_hand, same_arm) = gains({}), gains({"hand_gains": {"p": 50.0}})
-    assert set(hand) == {(3.0, 0.1)} and set(stiff_hand) == {(50.0, 0.1)}
-    assert same_arm == arm
+    (hand, arm) = gains({"hand_gains": {"p": 7.0, "d": 0.2}})
+    (model_d, same_arm) = gains({"hand_gains": {"p": 50.0, "d": None}})  # None: the model's
+    assert set(hand) == {(7.0, 0.2)} and set(model_d) == {(50.0, 0.1)}
+    assert same_arm == arm and (5000.0, 200.0) in arm
