@@ -1,0 +1,251 @@
+"""The paper's tables and figures from trial runs: `geodex-drake trials ... --report DIR`.
+
+    paths = WriteReport([document], "report/")   # documents: trials.run_trials' results
+
+writes, for the trials given:
+- table_iii.md / .csv: success rate with its 95% Wilson interval and the force error
+  (mean +- std over the successful and the failed trials) per scenario and feedback, next
+  to the paper's hardware success rates (Table III);
+- traces_SCENARIO_FEEDBACK.png: the force traces of one representative trial per cell
+  (the one whose force error is the median of its cell), simulated again from its seed;
+- angles_SCENARIO.png for the pivots: the object's angle, mean +- std over the trials per
+  feedback signal, with the reference (Fig. 16, 17);
+and, with `planning` and `estimators`, two figures that need no trials:
+- table_ii.md / .csv: the planning benchmark (SOCP vs geometric) next to Table II;
+- estimators.png / estimators.csv: eq. 5 projection against the normal-consistent estimate,
+  the error against the true force on random grasps, by sensor noise.
+"""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from geodex_drake.control import FEEDBACK
+
+# Table III (hardware): success rates; Table II: planning times [s] (SOCP, geometric).
+PAPER_SUCCESS = {("wrench_grasp", "estimated"): "80%", ("wrench_grasp", "raw"): "20%",
+                 ("cylinder_grasp", "estimated"): "60%", ("cylinder_grasp", "raw"): "0%"}
+PAPER_PLANNING = {100: (4.81, 0.31), 300: (13.36, 0.97)}
+NOISE_LEVELS = (0.0, 0.1, 0.25, 0.5)  # [N] the sensor's standard deviation, estimators
+
+
+def _mean_std_text(stats) -> str:
+    if not stats or stats.get("mean") is None:
+        return "-"
+    std = stats.get("std")
+    return f"{stats['mean']:.3f} +- {std:.3f}" if std is not None else f"{stats['mean']:.3f}"
+
+
+def table_iii_rows(documents) -> list[dict]:
+    """One row per scenario and feedback signal of the trial documents."""
+    rows = []
+    for document in documents:
+        for feedback, stats in document["feedback"].items():
+            errors = stats["force_error_N"]
+            rows.append({
+                "scenario": document["scenario"], "feedback": feedback, "n": stats["n"],
+                "successes": stats["successes"],
+                "success rate": f"{100 * stats['success_rate']:.0f}%",
+                "95% CI": f"{100 * stats['ci_low']:.0f}-{100 * stats['ci_high']:.0f}%",
+                "force error, successes [N]": _mean_std_text(errors["success"]),
+                "force error, failures [N]": _mean_std_text(errors["failure"]),
+                "paper (hardware)": PAPER_SUCCESS.get((document["scenario"], feedback), "-")})
+    return rows
+
+
+def write_table(rows, out_dir, name) -> list[Path]:
+    """rows (a list of dicts with the same keys) as name.md (a Markdown table) and name.csv."""
+    out_dir = Path(out_dir)
+    columns = list(rows[0]) if rows else []
+    md = out_dir / f"{name}.md"
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(str(row[c]) for c in columns) + " |" for row in rows]
+    md.write_text("\n".join(lines) + "\n")
+    path = out_dir / f"{name}.csv"
+    with path.open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    return [md, path]
+
+
+def representative_record(records) -> dict | None:
+    """The record whose force_error_N is the median of `records` (the lower middle one)."""
+    scored = sorted((r for r in records if r.get("force_error_N") is not None),
+                    key=lambda r: r["force_error_N"])
+    return scored[(len(scored) - 1) // 2] if scored else None
+
+
+def rerun_trial(document, record):
+    """Simulates a recorded trial again (it is a function of its seed): an ExperimentResult."""
+    from geodex_drake.experiment import RunExperiment
+    from geodex_drake.scenario import LoadScenario
+    from geodex_drake.trials import make_specs
+
+    specs = make_specs(document["scenario"], n=int(record["trial"]) + 1,
+                       feedbacks=[record["feedback"]], seed=int(document["seed"]),
+                       overrides=document.get("overrides") or {})
+    spec = specs[int(record["trial"])]
+    scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
+    return RunExperiment(scenario, progress=False)
+
+
+def plot_angles(document, filename) -> Path | None:
+    """The pivot's angle, mean +- std over the trials per feedback signal, with the
+    reference; None when the records carry no angles (not a pivot)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"estimated": "tab:blue", "raw": "tab:red"}
+    figure, axes = plt.subplots(figsize=(7, 4))
+    drawn = False
+    for feedback, stats in document["feedback"].items():
+        traces = [r for r in stats["records"] if r.get("angle_deg")]
+        if not traces:
+            continue
+        times = np.asarray(traces[0]["angle_times_s"])
+        length = min(len(r["angle_deg"]) for r in traces)
+        angles = np.array([r["angle_deg"][:length] for r in traces])
+        mean, std = angles.mean(axis=0), angles.std(axis=0)
+        colour = colours.get(feedback, None)
+        axes.plot(times[:length], mean, color=colour, label=f"{feedback} (n = {len(traces)})")
+        axes.fill_between(times[:length], mean - std, mean + std, color=colour, alpha=0.25)
+        if not drawn:
+            axes.plot(times[:length], traces[0]["angle_reference_deg"][:length], "k--",
+                      label="reference")
+        drawn = True
+    if not drawn:
+        plt.close(figure)
+        return None
+    axes.set(xlabel="time [s]", ylabel="object angle [deg]",
+             title=f"{document['scenario']}: mean +- std over the trials")
+    axes.grid(alpha=0.3)
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(filename, dpi=110)
+    plt.close(figure)
+    return Path(filename)
+
+
+def table_ii_rows(steps=(100, 300), repeats: int = 3) -> list[dict]:
+    """The planning benchmark's medians for each trajectory length, next to Table II."""
+    from geodex_drake import bench
+    from geodex_drake.geometry.examples import moving_grasp_arrays
+    from geodex_drake.socp import SocpPlanner
+
+    planner = SocpPlanner("clarabel")
+    rows = []
+    for count in steps:
+        positions, normals = moving_grasp_arrays(count)
+        medians, _ = bench._interleaved(
+            {"socp": lambda: bench.time_socp(positions, normals, planner),
+             "geometric": lambda: bench.time_geometric(positions, normals)}, repeats)
+        socp, geometric = medians["socp"], medians["geometric"]
+        paper = PAPER_PLANNING.get(count, (None, None))
+        rows.append({"steps": count, "SOCP [s]": f"{socp:.4f}",
+                     "geometric [s]": f"{geometric:.5f}", "speed-up": f"{socp / geometric:.0f}x",
+                     "paper SOCP [s]": paper[0] if paper[0] is not None else "-",
+                     "paper geometric [s]": paper[1] if paper[1] is not None else "-",
+                     "paper speed-up": (f"{paper[0] / paper[1]:.0f}x" if paper[0] else "-")})
+    return rows
+
+
+def estimator_errors(*, grasps: int = 200, fingers=(3, 4), noise_levels=NOISE_LEVELS,
+                     seed: int = 0) -> list[dict]:
+    """Mean per-finger |f_est - f_true| [N] of eq. 5 projection and the normal-consistent
+    estimate on random grasps whose true force is their robust plan, read by a sensor
+    with gaussian error of each standard deviation."""
+    from geodex_drake.geometry import PlanningError, estimate_forces, plan_forces
+    from geodex_drake.geometry.examples import random_grasp
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for count in fingers:
+        cases = []
+        while len(cases) < grasps:
+            contacts = random_grasp(rng, num_fingers=count)
+            try:
+                cases.append((contacts, plan_forces(contacts, min_force=0.5).forces))
+            except PlanningError:
+                continue
+        for sigma in noise_levels:
+            errors = {"projection": [], "normal_consistent": []}
+            for contacts, truth in cases:
+                normals = np.asarray(contacts.normals)[:count]
+                readings = np.maximum(0.0, np.sum(truth[:count] * normals, axis=1)
+                                      + rng.normal(0, sigma, count))  # a sensor reads >= 0
+                for method in errors:
+                    estimate = estimate_forces(contacts, readings, method=method)
+                    errors[method].append(np.mean(np.linalg.norm(estimate - truth, axis=1)))
+            rows.append({"fingers": count, "sensor sigma [N]": sigma,
+                         **{f"{method} error [N]": f"{np.median(values):.3f}"
+                            for method, values in errors.items()}})
+    return rows
+
+
+def plot_estimators(rows, filename) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(7, 4))
+    for count, style in zip(sorted({r["fingers"] for r in rows}), ("-", "--", ":")):
+        mine = [r for r in rows if r["fingers"] == count]
+        sigma = [r["sensor sigma [N]"] for r in mine]
+        for method, colour in (("projection", "tab:orange"), ("normal_consistent", "tab:green")):
+            axes.plot(sigma, [float(r[f"{method} error [N]"]) for r in mine], style,
+                      color=colour, marker="o", label=f"{method}, {count} fingers")
+    axes.set(xlabel="sensor error, standard deviation [N]",
+             ylabel="median per-finger |f_est - f_true| [N]",
+             title="estimators against the true force (random grasps)")
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(filename, dpi=110)
+    plt.close(figure)
+    return Path(filename)
+
+
+def WriteReport(documents, out_dir, *, traces: bool = True, planning: bool = True,
+                estimators: bool = True, progress: bool = True) -> list[Path]:
+    """Writes the report of `documents` (trials.run_trials results) into out_dir (made if
+    needed) and returns the paths written, in order."""
+    from geodex_drake.plotting import PlotForceTraces
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    documents = list(documents)
+    written = []
+
+    def say(text):
+        if progress:
+            print(f"report: {text}", flush=True)
+
+    if documents:
+        written += write_table(table_iii_rows(documents), out_dir, "table_iii")
+    for document in documents:
+        if traces:
+            for feedback in FEEDBACK:
+                stats = document["feedback"].get(feedback)
+                record = representative_record(stats["records"]) if stats else None
+                if record is None:
+                    continue
+                say(f"{document['scenario']} {feedback}: simulating trial {record['trial']} "
+                    f"(seed {record['seed']}) again for its force traces")
+                result = rerun_trial(document, record)
+                written.append(PlotForceTraces(
+                    result, out_dir / f"traces_{document['scenario']}_{feedback}.png"))
+        angles = plot_angles(document, out_dir / f"angles_{document['scenario']}.png")
+        if angles is not None:
+            written.append(angles)
+    if planning:
+        say("timing the planners (Table II)")
+        written += write_table(table_ii_rows(), out_dir, "table_ii")
+    if estimators:
+        say("comparing the estimators on random grasps")
+        rows = estimator_errors()
+        written += write_table(rows, out_dir, "estimators")[1:]
+        written.append(plot_estimators(rows, out_dir / "estimators.png"))
+    return written

@@ -1,0 +1,81 @@
+"""The report's tables and figures, from synthetic trial documents (no simulation)."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from geodex_drake.report import (WriteReport, estimator_errors, plot_angles,
+                                 representative_record, table_iii_rows, write_table)
+
+
+def _document(angles=False):
+    def record(feedback, trial, success, error):
+        r = {"scenario": "wrench_grasp", "feedback": feedback, "trial": trial, "seed": trial,
+             "success": success, "force_error_N": error}
+        if angles:
+            times = np.linspace(0, 1, 11)
+            r.update(angle_times_s=times.tolist(), angle_deg=(58 - 28 * times + trial).tolist(),
+                     angle_reference_deg=(58 - 28 * times).tolist())
+        return r
+
+    estimated = [record("estimated", i, i != 3, 0.1 + 0.01 * i) for i in range(4)]
+    raw = [record("raw", i, False, 1.0 + 0.1 * i) for i in range(4)]
+    stats = {"n": 4, "ci_low": 0.3, "ci_high": 0.95,
+             "force_error_N": {"success": {"n": 3, "mean": 0.11, "std": 0.01},
+                               "failure": {"n": 1, "mean": 0.13, "std": None}}}
+    return {"scenario": "wrench_grasp", "seed": 0, "overrides": {},
+            "feedback": {"estimated": {**stats, "successes": 3, "success_rate": 0.75,
+                                       "records": estimated},
+                         "raw": {**stats, "successes": 0, "success_rate": 0.0,
+                                 "ci_low": 0.0, "ci_high": 0.49, "records": raw,
+                                 "force_error_N": {"success": {"n": 0, "mean": None,
+                                                               "std": None},
+                                                   "failure": {"n": 4, "mean": 1.15,
+                                                               "std": 0.13}}}}}
+
+
+def test_table_iii_rows_and_files(tmp_path):
+    rows = table_iii_rows([_document()])
+    assert [(r["feedback"], r["success rate"], r["95% CI"], r["paper (hardware)"])
+            for r in rows] == [("estimated", "75%", "30-95%", "80%"), ("raw", "0%", "0-49%", "20%")]
+    assert rows[0]["force error, successes [N]"] == "0.110 +- 0.010"
+    assert rows[0]["force error, failures [N]"] == "0.130"  # one trial: no std
+    assert rows[1]["force error, successes [N]"] == "-"
+    md, path = write_table(rows, tmp_path, "table_iii")
+    assert md.read_text().count("\n") == 4 and "| wrench_grasp | raw |" in md.read_text()
+    with path.open() as stream:
+        assert list(csv.DictReader(stream))[0]["successes"] == "3"
+
+
+def test_representative_record_is_the_median_one():
+    records = _document()["feedback"]["estimated"]["records"]
+    assert representative_record(records)["trial"] == 1  # errors 0.10, 0.11, 0.12, 0.13
+    assert representative_record([{"force_error_N": None}]) is None
+
+
+def test_angle_figure(tmp_path):
+    assert plot_angles(_document(angles=False), tmp_path / "none.png") is None
+    path = plot_angles(_document(angles=True), tmp_path / "angles.png")
+    assert path.stat().st_size > 10_000
+
+
+def test_estimators_eq5_is_biased_and_normal_consistent_exact_without_noise():
+    rows = estimator_errors(grasps=20, fingers=(3,), noise_levels=(0.0, 0.5))
+    exact, noisy = rows
+    assert float(exact["normal_consistent error [N]"]) < 1e-6
+    assert float(exact["projection error [N]"]) > 0.05  # eq. 5's bias with exact readings
+    assert float(noisy["normal_consistent error [N]"]) > float(exact["normal_consistent error [N]"])
+
+
+def test_write_report_without_simulation(tmp_path):
+    paths = WriteReport([_document(angles=True)], tmp_path / "report", traces=False,
+                        planning=False, estimators=False, progress=False)
+    assert [p.name for p in paths] == ["table_iii.md", "table_iii.csv", "angles_wrench_grasp.png"]
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+@pytest.mark.parametrize("bad", [[], None])
+def test_write_report_of_nothing_writes_nothing_from_trials(tmp_path, bad):
+    assert WriteReport(bad or [], tmp_path, traces=False, planning=False, estimators=False,
+                       progress=False) == []
