@@ -11,6 +11,7 @@ import sys
 _SUBCOMMANDS = {
     "run": ("geodex_drake.commands.run", "simulate a scenario (an experiment of the paper)"),
     "scenarios": ("geodex_drake.commands.scenarios", "list the scenarios"),
+    "trials": ("geodex_drake.commands.trials", "repeated trials: success rates (Table III)"),
     "bench": ("geodex_drake.bench", "benchmarks with JSON output"),
     "show-model": ("geodex_drake.models.show",
                    "write a Meshcat picture of the hand on the arm over the table"),

@@ -1,0 +1,53 @@
+"""``geodex-drake trials SCENARIO --n N``: N trials per feedback signal, each with its own
+seed (sensor errors and a perturbed grasp), in parallel processes or on dask; prints the
+success rates with 95% Wilson intervals and the force errors (the paper's Table III) and
+streams the records to --json, resuming from it. See geodex_drake.trials."""
+
+import sys
+
+from geodex_drake.control import FEEDBACK
+from geodex_drake.scenario import OverridesFromAssignments
+from geodex_drake.trials import BACKENDS, format_summary, run_trials
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
+    parser.add_argument("--n", type=int, required=True, help="trials per feedback signal")
+    parser.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(FEEDBACK),
+                        help="the feedback signals compared (default: both)")
+    parser.add_argument("--workers", type=int,
+                        help="parallel processes (default: the number of cores); 1 runs the "
+                             "trials in this process")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="trial i uses random seed SEED + i (default 0)")
+    parser.add_argument("--json", metavar="FILE",
+                        help="stream the records here; an existing file's trials are not "
+                             "run again")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local processes, or dask.distributed (pip install "
+                             "'geodex-drake[dask]')")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="with --backend dask: a running dask scheduler's address "
+                             "(default: a LocalCluster of --workers processes)")
+    parser.add_argument("--duration", type=float, help="simulated time per trial [s]")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scenario field, e.g. planner.min_force=1.0")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def run(args) -> int:
+    overrides = OverridesFromAssignments(args.set)
+    if args.duration is not None:
+        overrides["duration"] = args.duration
+    try:
+        document = run_trials(args.scenario, n=args.n, feedbacks=args.feedback,
+                              seed=args.seed, overrides=overrides, backend=args.backend,
+                              workers=args.workers, scheduler=args.scheduler,
+                              json_path=args.json, progress=not args.quiet)
+    except KeyboardInterrupt:
+        kept = (f"the finished trials are in {args.json}; the same command resumes"
+                if args.json else "nothing kept (no --json)")
+        sys.stderr.write(f"geodex-drake trials: interrupted; {kept}\n")
+        return 130
+    print(format_summary(document))
+    return 0

@@ -1,0 +1,449 @@
+"""Repeated trials of a scenario: success rates with confidence intervals (paper Table III).
+
+    document = run_trials("wrench_grasp", n=20, workers=2, json_path="trials.json")
+    print(format_summary(document))
+
+Each trial i of a run with base seed S is one simulation with `random_seed = S + i`, for
+each feedback signal with the same seed (estimated and raw see the same draws: a paired
+comparison). The seed decides everything random in a trial:
+
+- the sensor errors: the TactileSensorModel draws each taxel's threshold, hysteresis, bias
+  and noise level from the Context's random source, seeded with the scenario's random_seed
+  (RunExperiment's SetRandomContext; randomness only from the seed), so another seed is
+  another sensor; nothing more is drawn here for them;
+- the grasp: every contact point of `grasp.contact_points` moves along its face
+  (tangentially to its contact normal) by a draw uniform in +-CONTACT_SHIFT on each of two
+  tangent directions, from `numpy.random.default_rng(seed)` (never a global RNG). On a
+  curved surface (the sphere, the cylinder) the shifted point leaves the surface by
+  d^2 / (2 R): at most 33 um (d = sqrt(2) mm) on the 30 mm sphere, well inside the
+  grasp's squeeze (0.5 mm).
+
+The object's start pose is not perturbed: it comes from the model directives (the
+`default_free_body_pose` of models/directives/objects/*.dmd.yaml, included by the scenario's
+`directives`), and a scenario has no field for it; perturbing it would mean rewriting the
+directives, which we do not do. Shifting the contact points moves the grasp relative to the
+object, which is the same relative perturbation for the fingers.
+
+Backends. "local": a concurrent.futures.ProcessPoolExecutor with the "spawn" start method
+(Drake and fork do not mix); one worker runs the trials in this process. "dask": the same
+trials on dask.distributed (the optional extra `geodex-drake[dask]`), on a scheduler's
+cluster (`scheduler=ADDRESS`) or on a LocalCluster of worker processes started here. Why
+dask: it installs from pip alone (no cluster manager, no services), it runs a LocalCluster
+inside the calling process (so a test can start one), and its Client has the futures API of
+concurrent.futures (submit, as_completed), so both backends share one loop. A trial is a
+plain function of its TrialSpec, so the metrics are the same on both (the simulation is
+deterministic); only the wall times differ.
+
+Results stream to the JSON file: it is rewritten atomically (FILE.tmp, then os.replace)
+after each finished trial, and a run on an existing file skips the trials it holds, so an
+interrupted run loses only the trials under way.
+"""
+
+import concurrent.futures
+import copy
+import dataclasses as dc
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from geodex_drake.control import FEEDBACK
+
+CONTACT_SHIFT = 0.001  # [m] the largest shift of a contact point along each tangent
+ANGLE_PERIOD = 0.1  # [s] a pivot's angle is recorded this often
+BACKENDS = ("local", "dask")
+FORMAT = "geodex-drake trials 1"
+
+
+@dc.dataclass(frozen=True)
+class TrialSpec:
+    """One trial: the scenario's name, the feedback signal, the trial's index and seed, the
+    overrides LoadScenario gets (the run's, the trial's perturbation, its seed and
+    feedback), and the perturbation as recorded (contact_offsets_m: the shift of each
+    contact point, in the object frame O [m])."""
+
+    scenario: str
+    feedback: str
+    index: int
+    seed: int
+    overrides: dict
+    perturbation: dict = dc.field(default_factory=dict)
+
+    @property
+    def key(self) -> tuple:
+        return (self.scenario, self.feedback, self.index, self.seed)
+
+
+def _tangents(normal) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors orthogonal to `normal` and to each other (a fixed construction)."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    axis = np.zeros(3)
+    axis[int(np.argmin(np.abs(n)))] = 1.0
+    t1 = np.cross(n, axis)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
+def contact_offsets(scenario, seed: int) -> np.ndarray:
+    """(k, 3) shifts [m] of the grasp's k contact points, in O: per point, two draws uniform
+    in +-CONTACT_SHIFT along two tangents of its normal, from default_rng(seed)."""
+    rng = np.random.default_rng(seed)
+    normals = scenario.grasp.contact_normals
+    draws = rng.uniform(-CONTACT_SHIFT, CONTACT_SHIFT, size=(len(normals), 2))
+    offsets = []
+    for normal, (a, b) in zip(normals, draws):
+        t1, t2 = _tangents(normal)
+        offsets.append(a * t1 + b * t2)
+    return np.reshape(offsets, (-1, 3))
+
+
+def trial_overrides(scenario, seed: int) -> dict:
+    """The overrides of trial `seed` over `scenario` (a loaded Scenario): its random_seed
+    (the sensor errors) and its grasp's contact points, shifted by contact_offsets."""
+    points = np.asarray(scenario.grasp.contact_points, dtype=float).reshape(-1, 3)
+    shifted = points + contact_offsets(scenario, seed)
+    return {"random_seed": int(seed),
+            "grasp": {"contact_points": [[float(v) for v in p] for p in shifted]}}
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    """`extra` merged over a copy of `base`, mapping by mapping."""
+    merged = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def make_specs(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
+               overrides=None) -> list[TrialSpec]:
+    """The n trials per feedback signal of a run: trial i has seed `seed + i` and the same
+    perturbation for every feedback. Raises ValueError on a bad n, feedback or scenario."""
+    from geodex_drake.scenario import LoadScenario
+
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"n (--n) must be an integer >= 1, got {n!r}")
+    feedbacks = list(feedbacks)
+    if not feedbacks or any(f not in FEEDBACK for f in feedbacks):
+        raise ValueError(f"feedbacks must be among {FEEDBACK}, got {feedbacks!r}")
+    if len(set(feedbacks)) != len(feedbacks):
+        raise ValueError(f"feedbacks repeated: {feedbacks!r}")
+    overrides = dict(overrides or {})
+    base = LoadScenario(scenario_name=scenario_name, overrides=overrides)
+    specs = []
+    for index in range(n):
+        trial_seed = int(seed) + index
+        perturbation = {"contact_offsets_m": contact_offsets(base, trial_seed).tolist()}
+        trial = _merge(overrides, trial_overrides(base, trial_seed))
+        for feedback in feedbacks:
+            specs.append(TrialSpec(scenario=scenario_name, feedback=feedback, index=index,
+                                   seed=trial_seed, overrides={**trial, "feedback": feedback},
+                                   perturbation=perturbation))
+    return specs
+
+
+def run_trial(spec: TrialSpec) -> dict:
+    """Runs one trial (in whichever process) and returns its record: the
+    ExperimentResult.record() with the trial's index ("trial") and perturbation, and for a
+    pivot its angle and reference every ANGLE_PERIOD (angle_times_s [s], angle_deg,
+    angle_reference_deg [deg]; for the report's angle figure)."""
+    from geodex_drake.experiment import LOG_PERIOD, RunExperiment
+    from geodex_drake.scenario import LoadScenario
+
+    scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
+    result = RunExperiment(scenario, meshcat=None, progress=False)
+    record = result.record()
+    record.update(trial=spec.index, seed=spec.seed, perturbation=spec.perturbation)
+    if result.object_angle_deg is not None:  # a pivot: its angle every ANGLE_PERIOD
+        every = max(1, round(ANGLE_PERIOD / LOG_PERIOD))
+        record.update(angle_times_s=result.times[::every].tolist(),
+                      angle_deg=result.object_angle_deg[::every].tolist(),
+                      angle_reference_deg=result.object_angle_reference_deg[::every].tolist())
+    return record
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95% for z = 1.96), clipped to [0, 1]."""
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, n = {n}], got {successes!r}")
+    p = successes / n
+    denominator = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denominator
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _mean_std(values) -> dict:
+    """mean and sample standard deviation (ddof 1; None for fewer than 2 values)."""
+    values = [float(v) for v in values if v is not None]
+    return {"n": len(values),
+            "mean": float(np.mean(values)) if values else None,
+            "std": float(np.std(values, ddof=1)) if len(values) > 1 else None}
+
+
+def summarize(records) -> dict:
+    """Per feedback signal (FEEDBACK order): n, successes, success_rate, ci_low, ci_high
+    (95% Wilson) and force_error_N, {"success": ..., "failure": ...}, each the n, mean and
+    std of force_error_N over the successful / failed trials that have one."""
+    by_feedback: dict = {}
+    for record in records:
+        by_feedback.setdefault(record["feedback"], []).append(record)
+    order = sorted(by_feedback, key=lambda f: (FEEDBACK.index(f) if f in FEEDBACK
+                                               else len(FEEDBACK), f))
+    summary = {}
+    for feedback in order:
+        group = by_feedback[feedback]
+        n = len(group)
+        successes = sum(bool(r.get("success")) for r in group)
+        low, high = wilson_interval(successes, n)
+        summary[feedback] = {
+            "n": n, "successes": successes, "success_rate": successes / n,
+            "ci_low": low, "ci_high": high,
+            "force_error_N": {
+                "success": _mean_std(r.get("force_error_N") for r in group if r.get("success")),
+                "failure": _mean_std(r.get("force_error_N") for r in group
+                                     if not r.get("success"))}}
+    return summary
+
+
+def _key(record) -> tuple:
+    return (record["scenario"], record["feedback"], int(record["trial"]), int(record["seed"]))
+
+
+def _document(scenario_name, seed, overrides, records) -> dict:
+    records = sorted(records, key=lambda r: (r["feedback"], r["trial"]))
+    summary = summarize(records)
+    return {"format": FORMAT, "scenario": scenario_name, "seed": seed, "overrides": overrides,
+            "feedback": {feedback: {**stats, "records": [r for r in records
+                                                         if r["feedback"] == feedback]}
+                         for feedback, stats in summary.items()}}
+
+
+def load_records(path, *, scenario_name, seed, overrides) -> list[dict]:
+    """The records of an earlier run's JSON file (none if it does not exist). Raises
+    ValueError if it is not such a file or holds another run (scenario, seed, overrides)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    try:
+        document = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not a trials JSON file: {error}") from None
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a trials JSON file (no \"format\": {FORMAT!r})")
+    theirs = (document.get("scenario"), document.get("seed"), document.get("overrides"))
+    ours = (scenario_name, seed, json.loads(json.dumps(overrides)))
+    if theirs != ours:
+        raise ValueError(f"{path} holds trials of another run (scenario, seed, overrides "
+                         f"{theirs!r}, this run {ours!r}); give another --json file")
+    return [r for group in document.get("feedback", {}).values() for r in group["records"]]
+
+
+def _write_atomic(path, document) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(document, indent=2))
+    os.replace(tmp, path)
+
+
+class _Progress:
+    """One line on stderr: trials done / total, successes so far per feedback. Redrawn on a
+    terminal; one line per finished trial otherwise (logs, CI)."""
+
+    def __init__(self, scenario_name, specs, records, enabled):
+        self.name, self.enabled = scenario_name, enabled
+        self.feedbacks = list(dict.fromkeys(s.feedback for s in specs))
+        self.keys = {s.key for s in specs}
+        self.records = [r for r in records if _key(r) in self.keys]
+        self.interactive = enabled and sys.stderr.isatty()
+        self.start = time.perf_counter()
+
+    def add(self, record):
+        self.records.append(record)
+        self.show()
+
+    def show(self):
+        if not self.enabled:
+            return
+        counts = []
+        for feedback in self.feedbacks:
+            group = [r for r in self.records if r["feedback"] == feedback]
+            counts.append(f"{feedback} {sum(bool(r.get('success')) for r in group)}/{len(group)}")
+        line = (f"[trials {self.name}] {len(self.records)}/{len(self.keys)} done; successes "
+                f"{', '.join(counts)}; {time.perf_counter() - self.start:.0f} s")
+        sys.stderr.write(f"\r{line}" if self.interactive else f"{line}\n")
+        sys.stderr.flush()
+
+    def close(self):
+        if self.interactive:
+            sys.stderr.write("\n")
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _dask_client(workers, scheduler):
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as error:
+        raise ValueError(f"--backend dask needs dask.distributed ({error}): "
+                         f"pip install 'geodex-drake[dask]'") from None
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """A pool worker's initializer: a thread that ends the worker once its parent is gone
+    (killed), instead of leaving it waiting for work forever."""
+    import threading
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _stop_workers(executor) -> None:
+    """Cancels the pending trials and ends the running ones (on an interruption)."""
+    executor.shutdown(wait=False, cancel_futures=True)
+    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        process.terminate()
+
+
+def _execute(pending, *, backend, workers, scheduler, on_record):
+    """Runs the pending specs and calls on_record(record) as each finishes."""
+    if backend == "local" and workers == 1:
+        for spec in pending:
+            on_record(run_trial(spec))
+        return
+    if backend == "local":
+        context = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(
+                max_workers=workers, mp_context=context, initializer=_exit_with_parent,
+                initargs=(os.getpid(),)) as executor:
+            futures = [executor.submit(run_trial, spec) for spec in pending]
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    on_record(future.result())
+            except BaseException:
+                _stop_workers(executor)
+                raise
+        return
+    from dask.distributed import as_completed
+
+    client, cluster = _dask_client(workers, scheduler)
+    try:
+        futures = [client.submit(run_trial, spec, pure=False) for spec in pending]
+        try:
+            for future in as_completed(futures):
+                on_record(future.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_trials(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
+               overrides=None, backend: str = "local", workers: int | None = None,
+               scheduler: str | None = None, json_path=None, progress: bool = True) -> dict:
+    """Runs n trials per feedback signal of `scenario_name` (see the module docstring) and
+    returns the JSON document: {"format", "scenario", "seed", "overrides", "feedback":
+    {feedback: {n, successes, success_rate, ci_low, ci_high, force_error_N, records}}}.
+
+    overrides: the run's scenario overrides (e.g. {"duration": 2.0}). backend: "local" or
+    "dask"; workers: processes (default: the cores; for dask, the LocalCluster's workers,
+    unused with `scheduler`, a dask scheduler's address). json_path: written after each
+    trial; if it exists, its trials are kept and not run again. Raises ValueError on bad
+    arguments."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if scheduler and backend != "dask":
+        raise ValueError("a scheduler address needs backend 'dask'")
+    workers = default_workers() if workers is None else workers
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers (--workers) must be an integer >= 1, got {workers!r}")
+    overrides = dict(overrides or {})
+    specs = make_specs(scenario_name, n=n, feedbacks=feedbacks, seed=seed, overrides=overrides)
+    records = []
+    if json_path is not None:
+        records = load_records(json_path, scenario_name=scenario_name, seed=seed,
+                               overrides=overrides)
+    done = {_key(r) for r in records}
+    pending = [spec for spec in specs if spec.key not in done]
+    bar = _Progress(scenario_name, specs, records, progress)
+    bar.show()
+
+    def on_record(record):
+        records.append(record)
+        if json_path is not None:
+            _write_atomic(json_path, _document(scenario_name, seed, overrides, records))
+        bar.add(record)
+
+    try:
+        if pending:
+            _execute(pending, backend=backend, workers=min(workers, len(pending)),
+                     scheduler=scheduler, on_record=on_record)
+    finally:
+        bar.close()
+    document = _document(scenario_name, seed, overrides, records)
+    if json_path is not None:
+        _write_atomic(json_path, document)
+    return document
+
+
+def _interval_text(stats) -> str:
+    if stats["mean"] is None:
+        return "-"
+    std = "-" if stats["std"] is None else f"{stats['std']:.3f}"
+    return f"{stats['mean']:.3f} +- {std} ({stats['n']})"
+
+
+def format_summary(document) -> str:
+    """The paper's Table III for one scenario: per feedback signal, the success rate with
+    its 95% Wilson interval, and the force error fed back (mean +- std, over the trials
+    that have one) of the successful and of the failed trials."""
+    header = ["feedback", "success", "95% CI", "force error, success [N]",
+              "force error, failure [N]"]
+    rows = []
+    seeds = set()
+    for feedback, group in document["feedback"].items():
+        seeds.update(r["seed"] for r in group["records"])
+        rows.append([feedback, f"{group['successes']}/{group['n']} "
+                               f"({100 * group['success_rate']:.0f}%)",
+                     f"[{group['ci_low']:.2f}, {group['ci_high']:.2f}]",
+                     _interval_text(group["force_error_N"]["success"]),
+                     _interval_text(group["force_error_N"]["failure"])])
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    seed_text = (f"seeds {min(seeds)}-{max(seeds)}" if len(seeds) > 1
+                 else f"seed {next(iter(seeds))}" if seeds else "no trials")
+    lines = [f"{document['scenario']} ({seed_text}):"]
+    for row in [header, *rows]:
+        lines.append("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip())
+    return "\n".join(lines)

@@ -1,0 +1,204 @@
+"""geodex-drake trials: seeds and perturbations, the Wilson interval, the summary, resuming
+from the JSON file, and the dask backend giving the local backend's metrics."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from geodex_drake import cli, trials
+from geodex_drake.scenario import LoadScenario
+
+# 0.3 s trials, judged from 0.1 s on so that every metric has a value to compare.
+SHORT = ["--duration", "0.3", "--set", "metrics.convergence_time=0.1",
+         "--set", "metrics.hold_start=0.1"]
+SHORT_OVERRIDES = {"metrics": {"convergence_time": 0.1, "hold_start": 0.1}, "duration": 0.3}
+TIMING = ("wall_time_s", "real_time_factor")
+
+
+def _metrics(record):
+    return {key: value for key, value in record.items() if key not in TIMING}
+
+
+def _records(document):
+    return {(r["feedback"], r["trial"]): r for group in document["feedback"].values()
+            for r in group["records"]}
+
+
+def test_wilson_interval_known_values():
+    assert trials.wilson_interval(8, 10) == pytest.approx((0.4902, 0.9433), abs=5e-5)
+    assert trials.wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=5e-5)
+    assert trials.wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=5e-5)
+    assert trials.wilson_interval(1, 2, z=0) == (0.5, 0.5)
+    with pytest.raises(ValueError, match="n must be"):
+        trials.wilson_interval(0, 0)
+    with pytest.raises(ValueError, match="successes must be"):
+        trials.wilson_interval(3, 2)
+
+
+def test_summarize_counts_and_splits_the_force_errors():
+    records = [{"feedback": "raw", "success": False, "force_error_N": 1.5},
+               {"feedback": "estimated", "success": True, "force_error_N": 0.1},
+               {"feedback": "estimated", "success": True, "force_error_N": 0.3},
+               {"feedback": "estimated", "success": False, "force_error_N": 2.0},
+               {"feedback": "estimated", "success": False, "force_error_N": None},
+               {"feedback": "raw", "success": False, "force_error_N": 1.7}]
+    summary = trials.summarize(records)
+    assert list(summary) == ["estimated", "raw"]  # FEEDBACK order
+    estimated, raw = summary["estimated"], summary["raw"]
+    assert (estimated["n"], estimated["successes"], estimated["success_rate"]) == (4, 2, 0.5)
+    assert (estimated["ci_low"], estimated["ci_high"]) == trials.wilson_interval(2, 4)
+    assert estimated["force_error_N"]["success"] == pytest.approx(
+        {"n": 2, "mean": 0.2, "std": np.std([0.1, 0.3], ddof=1)})
+    assert estimated["force_error_N"]["failure"] == {"n": 1, "mean": 2.0, "std": None}
+    assert (raw["n"], raw["successes"], raw["ci_low"]) == (2, 0, 0.0)
+    assert raw["force_error_N"]["success"] == {"n": 0, "mean": None, "std": None}
+    assert raw["force_error_N"]["failure"]["mean"] == pytest.approx(1.6)
+
+
+def test_perturbations_move_the_contacts_along_their_faces_from_the_seed_only():
+    scenario = LoadScenario(scenario_name="cylinder_grasp")  # normals not along the axes too
+    state = np.random.get_state()
+    offsets = trials.contact_offsets(scenario, 7)
+    assert np.array_equal(offsets, trials.contact_offsets(scenario, 7))
+    assert not np.allclose(offsets, trials.contact_offsets(scenario, 8))
+    assert np.array_equal(np.random.get_state()[1], state[1])  # no global RNG
+    normals = np.asarray(scenario.grasp.contact_normals, dtype=float)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    assert np.allclose(np.sum(offsets * normals, axis=1), 0, atol=1e-15)  # tangential
+    assert 0 < np.max(np.linalg.norm(offsets, axis=1)) <= np.sqrt(2) * trials.CONTACT_SHIFT
+    overrides = trials.trial_overrides(scenario, 7)
+    assert overrides["random_seed"] == 7
+    assert np.allclose(np.asarray(overrides["grasp"]["contact_points"]),
+                       np.asarray(scenario.grasp.contact_points) + offsets)
+
+    specs = trials.make_specs("wrench_grasp", n=3, seed=5, overrides={"duration": 0.3})
+    assert [(s.feedback, s.index, s.seed) for s in specs] == [
+        (f, i, 5 + i) for i in range(3) for f in ("estimated", "raw")]
+    for estimated, raw in zip(specs[::2], specs[1::2]):  # paired: the same draws
+        assert estimated.overrides == {**raw.overrides, "feedback": "estimated"}
+        assert estimated.perturbation == raw.perturbation
+        assert estimated.overrides["random_seed"] == estimated.seed
+        assert estimated.overrides["duration"] == 0.3
+
+
+def test_a_pivot_trial_records_its_angle():
+    (spec,) = trials.make_specs("cube_pivot", n=1, feedbacks=["raw"], seed=2,
+                                overrides={"duration": 0.3})
+    record = trials.run_trial(spec)
+    assert (record["scenario"], record["feedback"], record["trial"], record["seed"]) == (
+        "cube_pivot", "raw", 0, 2)
+    assert record["angle_times_s"] == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    assert record["angle_reference_deg"] == pytest.approx([58.0] * 4)
+    assert len(record["angle_deg"]) == 4 and record["angle_deg"][0] == pytest.approx(58.0)
+
+
+def _cli_error(capsys, *arguments):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["trials", *arguments])
+    return exit_info.value.code, capsys.readouterr().err
+
+
+def test_bad_arguments_are_clear_errors(capsys, tmp_path):
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"format": trials.FORMAT, "scenario": "wrench_grasp",
+                                 "seed": 0, "overrides": {"duration": 1.0}, "feedback": {}}))
+    for arguments, message in [
+            (("wrench_grasp", "--n", "0"), "--n) must be an integer >= 1, got 0"),
+            (("hammer_grasp", "--n", "2"), "unknown scenario 'hammer_grasp'"),
+            (("wrench_grasp", "--n", "2", "--workers", "0"), "--workers) must be an integer"),
+            (("wrench_grasp", "--n", "2", "--backend", "ray"), "invalid choice: 'ray'"),
+            (("wrench_grasp", "--n", "2", "--scheduler", "tcp://x:1"), "needs backend 'dask'"),
+            (("wrench_grasp", "--n", "2", "--json", str(other)), "holds trials of another run")]:
+        code, err = _cli_error(capsys, *arguments)
+        assert code == 2, err
+        assert message in err and "Traceback" not in err
+    with pytest.raises(ValueError, match="backend must be one of"):
+        trials.run_trials("wrench_grasp", n=1, backend="ray")
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    """2 trials per feedback in 2 spawned processes, through the command line."""
+    path = tmp_path_factory.mktemp("trials") / "trials.json"
+    result = subprocess.run([sys.executable, "-m", "geodex_drake", "trials", "wrench_grasp",
+                             "--n", "2", "--workers", "2", "--seed", "3", *SHORT,
+                             "--json", str(path)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return result, path, json.loads(path.read_text())
+
+
+def test_the_command_prints_table_iii_and_writes_the_records(local_run):
+    result, path, document = local_run
+    assert "[trials wrench_grasp] 4/4 done; successes estimated" in result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == "wrench_grasp (seeds 3-4):"
+    assert lines[1].split()[:3] == ["feedback", "success", "95%"]
+    assert [line.split()[0] for line in lines[2:]] == ["estimated", "raw"]
+    assert (document["scenario"], document["seed"]) == ("wrench_grasp", 3)
+    assert document["overrides"] == SHORT_OVERRIDES
+    assert not path.with_name(path.name + ".tmp").exists()
+    for feedback, group in document["feedback"].items():
+        assert group["n"] == 2 and group["successes"] == sum(r["success"]
+                                                             for r in group["records"])
+        assert (group["ci_low"], group["ci_high"]) == trials.wilson_interval(
+            group["successes"], 2)
+        assert [(r["trial"], r["seed"], r["feedback"]) for r in group["records"]] == [
+            (0, 3, feedback), (1, 4, feedback)]
+        for record in group["records"]:
+            assert record["force_error_N"] is not None and record["lift_m"] is not None
+            assert len(record["perturbation"]["contact_offsets_m"]) == 3
+            assert "angle_deg" not in record  # not a pivot
+    records = _records(document)
+    for trial in (0, 1):  # paired: the same perturbation for both feedback signals
+        assert (records["estimated", trial]["perturbation"]
+                == records["raw", trial]["perturbation"])
+    assert records["estimated", 0]["perturbation"] != records["estimated", 1]["perturbation"]
+
+
+def test_a_rerun_runs_only_the_missing_trials(local_run, tmp_path, monkeypatch):
+    _, original, document = local_run
+    path = tmp_path / "resumed.json"
+    deleted = document["feedback"]["raw"]["records"].pop(1)  # as if killed before it ended
+    path.write_text(json.dumps(document))
+    ran = []
+
+    def counting_run_trial(spec):
+        ran.append(spec.key)
+        return real_run_trial(spec)
+
+    real_run_trial = trials.run_trial
+    monkeypatch.setattr(trials, "run_trial", counting_run_trial)
+    resumed = trials.run_trials("wrench_grasp", n=2, seed=3, overrides=SHORT_OVERRIDES,
+                                workers=1, json_path=path, progress=False)
+    assert ran == [("wrench_grasp", "raw", 1, 4)]
+    before, after = _records(json.loads(original.read_text())), _records(resumed)
+    assert set(after) == set(before)
+    for key in before:
+        if key != ("raw", 1):
+            assert after[key] == before[key]  # kept as they were, wall time included
+    # run again in this process, the trial gives the spawned worker's metrics
+    assert _metrics(after["raw", 1]) == _metrics(deleted)
+    assert json.loads(path.read_text()) == resumed
+    trials.run_trials("wrench_grasp", n=2, seed=3, overrides=SHORT_OVERRIDES, workers=1,
+                      json_path=path, progress=False)
+    assert len(ran) == 1  # nothing left to run
+
+
+def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    _, _, document = local_run
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        on_dask = trials.run_trials("wrench_grasp", n=2, feedbacks=["estimated"], seed=3,
+                                    overrides=SHORT_OVERRIDES, backend="dask",
+                                    scheduler=cluster.scheduler_address,
+                                    json_path=tmp_path / "dask.json", progress=False)
+    local = _records(document)
+    records = _records(on_dask)
+    assert set(records) == {("estimated", 0), ("estimated", 1)}
+    for key, record in records.items():
+        assert _metrics(record) == _metrics(local[key])  # exactly: deterministic
