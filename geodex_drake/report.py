@@ -1,11 +1,12 @@
 """The paper's tables and figures from trial runs: `geodex-drake trials ... --report DIR`.
 
-    paths = WriteReport([document], "report/")   # documents: trials.run_trials' results
+    paths = WriteReport(document, "report/")   # document: a trials.run_trials result
 
-writes, for the trials given:
+keeps a copy of the document as trials_SCENARIO.json and writes, for the trials given:
 - table_iii.md / .csv: success rate with its 95% Wilson interval and the force error
   (mean +- std over the successful and the failed trials) per scenario and feedback, next
-  to the paper's hardware success rates (Table III);
+  to the paper's hardware success rates (Table III), for every trials_*.json in the folder
+  (so reports of the wrench and the cylinder into one folder make one table);
 - traces_SCENARIO_FEEDBACK.png: the force traces of one representative trial per cell
   (the one whose force error is the median of its cell), simulated again from its seed;
 - angles_SCENARIO.png for the pivots: the object's angle, mean +- std over the trials per
@@ -17,6 +18,7 @@ and, with `planning` and `estimators`, two figures that need no trials:
 """
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -208,23 +210,30 @@ def plot_estimators(rows, filename) -> Path:
     return Path(filename)
 
 
-def WriteReport(documents, out_dir, *, traces: bool = True, planning: bool = True,
+def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True,
                 estimators: bool = True, progress: bool = True) -> list[Path]:
-    """Writes the report of `documents` (trials.run_trials results) into out_dir (made if
-    needed) and returns the paths written, in order."""
+    """Writes the report of `document` (a trials.run_trials result, or None for the
+    figures that need no trials) into out_dir (made if needed); returns the paths written."""
     from geodex_drake.plotting import PlotForceTraces
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    documents = list(documents)
     written = []
 
     def say(text):
         if progress:
             print(f"report: {text}", flush=True)
 
-    if documents:
-        written += write_table(table_iii_rows(documents), out_dir, "table_iii")
+    documents = [] if document is None else [document]
+    if document is not None:
+        copy = out_dir / f"trials_{document['scenario']}.json"
+        copy.write_text(json.dumps(document, indent=2))
+        written.append(copy)
+        everything = [json.loads(path.read_text())
+                      for path in sorted(out_dir.glob("trials_*.json"))]
+        order = {"wrench_grasp": 0, "cylinder_grasp": 1}
+        everything.sort(key=lambda d: (order.get(d["scenario"], 2), d["scenario"]))
+        written += write_table(table_iii_rows(everything), out_dir, "table_iii")
     for document in documents:
         if traces:
             for feedback in FEEDBACK:

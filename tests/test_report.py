@@ -3,7 +3,6 @@
 import csv
 
 import numpy as np
-import pytest
 
 from geodex_drake.report import (WriteReport, estimator_errors, plot_angles,
                                  representative_record, table_iii_rows, write_table)
@@ -69,13 +68,37 @@ def test_estimators_eq5_is_biased_and_normal_consistent_exact_without_noise():
 
 
 def test_write_report_without_simulation(tmp_path):
-    paths = WriteReport([_document(angles=True)], tmp_path / "report", traces=False,
-                        planning=False, estimators=False, progress=False)
-    assert [p.name for p in paths] == ["table_iii.md", "table_iii.csv", "angles_wrench_grasp.png"]
+    options = dict(traces=False, planning=False, estimators=False, progress=False)
+    paths = WriteReport(_document(angles=True), tmp_path, **options)
+    assert [p.name for p in paths] == ["trials_wrench_grasp.json", "table_iii.md",
+                                       "table_iii.csv", "angles_wrench_grasp.png"]
     assert all(p.stat().st_size > 0 for p in paths)
+    # A second scenario's report into the same folder: one Table III with both.
+    cylinder = _document()
+    cylinder["scenario"] = "cylinder_grasp"
+    WriteReport(cylinder, tmp_path, **options)
+    table = (tmp_path / "table_iii.md").read_text()
+    assert table.index("| wrench_grasp | estimated") < table.index("| cylinder_grasp | raw")
+    assert "| 60% |" in table  # the paper's cylinder rate, next to ours
 
 
-@pytest.mark.parametrize("bad", [[], None])
-def test_write_report_of_nothing_writes_nothing_from_trials(tmp_path, bad):
-    assert WriteReport(bad or [], tmp_path, traces=False, planning=False, estimators=False,
+def test_write_report_of_no_trials_writes_no_table(tmp_path):
+    assert WriteReport(None, tmp_path, traces=False, planning=False, estimators=False,
                        progress=False) == []
+
+
+def test_trials_report_command(tmp_path):
+    """`geodex-drake trials ... --report DIR`, shortened: one 0.3 s trial scored from 0.1 s."""
+    import subprocess
+    import sys
+    command = [sys.executable, "-m", "geodex_drake", "trials", "sphere_pinch", "--n", "1",
+               "--feedback", "estimated", "--workers", "1", "--duration", "0.3", "--quiet",
+               "--set", "metrics.convergence_time=0.1", "--set", "metrics.hold_start=0.1",
+               "--set", "metrics.lift_end=0.3", "--report", str(tmp_path)]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    names = {path.name for path in tmp_path.iterdir()}
+    assert {"trials_sphere_pinch.json", "table_iii.md", "table_iii.csv",
+            "traces_sphere_pinch_estimated.png", "table_ii.md", "table_ii.csv",
+            "estimators.csv", "estimators.png"} <= names
+    assert "| 100 |" in (tmp_path / "table_ii.md").read_text()

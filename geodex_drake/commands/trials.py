@@ -32,6 +32,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, help="simulated time per trial [s]")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field, e.g. planner.min_force=1.0")
+    parser.add_argument("--report", metavar="DIR",
+                        help="write the tables (Markdown, CSV) and figures (PNG) here: Table "
+                             "III of every trials run reported into DIR, force traces, pivot "
+                             "angles, Table II, the estimator comparison")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -50,4 +54,8 @@ def run(args) -> int:
         sys.stderr.write(f"geodex-drake trials: interrupted; {kept}\n")
         return 130
     print(format_summary(document))
+    if args.report:
+        from geodex_drake.report import WriteReport
+        paths = WriteReport(document, args.report, progress=not args.quiet)
+        print(f"report: wrote {len(paths)} files to {args.report}")
     return 0
