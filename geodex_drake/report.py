@@ -45,11 +45,13 @@ def table_iii_rows(documents) -> list[dict]:
     for document in documents:
         for feedback, stats in document["feedback"].items():
             errors = stats["force_error_N"]
+            judged = stats["n"] > 0
             rows.append({
                 "scenario": document["scenario"], "feedback": feedback, "n": stats["n"],
-                "successes": stats["successes"],
-                "success rate": f"{100 * stats['success_rate']:.0f}%",
-                "95% CI": f"{100 * stats['ci_low']:.0f}-{100 * stats['ci_high']:.0f}%",
+                "not run": stats.get("not_run", 0), "successes": stats["successes"],
+                "success rate": f"{100 * stats['success_rate']:.0f}%" if judged else "-",
+                "95% CI": (f"{100 * stats['ci_low']:.0f}-{100 * stats['ci_high']:.0f}%"
+                           if judged else "-"),
                 "force error, successes [N]": _mean_std_text(errors["success"]),
                 "force error, failures [N]": _mean_std_text(errors["failure"]),
                 "paper (hardware)": PAPER_SUCCESS.get((document["scenario"], feedback), "-")})

@@ -154,12 +154,21 @@ def run_trial(spec: TrialSpec) -> dict:
     """Runs one trial (in whichever process) and returns its record: the
     ExperimentResult.record() with the trial's index ("trial") and perturbation, and for a
     pivot its angle and reference every ANGLE_PERIOD (angle_times_s [s], angle_deg,
-    angle_reference_deg [deg]; for the report's angle figure)."""
+    angle_reference_deg [deg]). A trial whose station cannot be built (the inverse kinematics finds no grasp or arm motion for
+    its perturbed contacts) is recorded with its "error" and no metrics; the summary
+    counts it apart, as not run."""
     from geodex_drake.experiment import LOG_PERIOD, RunExperiment
     from geodex_drake.scenario import LoadScenario
 
     scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
-    result = RunExperiment(scenario, meshcat=None, progress=False)
+    try:
+        result = RunExperiment(scenario, meshcat=None, progress=False)
+    except RuntimeError as error:
+        if "by IK" not in str(error):
+            raise
+        return {"scenario": spec.scenario, "feedback": spec.feedback, "seed": spec.seed,
+                "trial": spec.index, "perturbation": spec.perturbation, "success": False,
+                "error": str(error)}
     record = result.record()
     record.update(trial=spec.index, seed=spec.seed, perturbation=spec.perturbation)
     if result.object_angle_deg is not None:  # a pivot: its angle every ANGLE_PERIOD
@@ -202,12 +211,19 @@ def summarize(records) -> dict:
                                                else len(FEEDBACK), f))
     summary = {}
     for feedback in order:
-        group = by_feedback[feedback]
+        not_run = sum(1 for r in by_feedback[feedback] if r.get("error"))
+        group = [r for r in by_feedback[feedback] if not r.get("error")]
         n = len(group)
+        if n == 0:
+            summary[feedback] = {"n": 0, "not_run": not_run, "successes": 0,
+                                 "success_rate": None, "ci_low": None, "ci_high": None,
+                                 "force_error_N": {"success": _mean_std([]),
+                                                   "failure": _mean_std([])}}
+            continue
         successes = sum(bool(r.get("success")) for r in group)
         low, high = wilson_interval(successes, n)
         summary[feedback] = {
-            "n": n, "successes": successes, "success_rate": successes / n,
+            "n": n, "not_run": not_run, "successes": successes, "success_rate": successes / n,
             "ci_low": low, "ci_high": high,
             "force_error_N": {
                 "success": _mean_std(r.get("force_error_N") for r in group if r.get("success")),
@@ -435,8 +451,12 @@ def format_summary(document) -> str:
     seeds = set()
     for feedback, group in document["feedback"].items():
         seeds.update(r["seed"] for r in group["records"])
+        if group["n"] == 0:
+            rows.append([feedback, f"0/0 ({group['not_run']} not run)", "-", "-", "-"])
+            continue
+        not_run = f", {group['not_run']} not run" if group.get("not_run") else ""
         rows.append([feedback, f"{group['successes']}/{group['n']} "
-                               f"({100 * group['success_rate']:.0f}%)",
+                               f"({100 * group['success_rate']:.0f}%{not_run})",
                      f"[{group['ci_low']:.2f}, {group['ci_high']:.2f}]",
                      _interval_text(group["force_error_N"]["success"]),
                      _interval_text(group["force_error_N"]["failure"])])

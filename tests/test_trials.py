@@ -202,3 +202,31 @@ def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
     assert set(records) == {("estimated", 0), ("estimated", 1)}
     for key, record in records.items():
         assert _metrics(record) == _metrics(local[key])  # exactly: deterministic
+
+
+def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
+    import geodex_drake.experiment
+
+    def no_grasp(scenario, **_):
+        raise RuntimeError("no grasp with ['thumb', 'index'] found by IK in 10 attempts")
+
+    monkeypatch.setattr(geodex_drake.experiment, "RunExperiment", no_grasp)
+    spec = trials.make_specs("sphere_pinch", n=1, feedbacks=["estimated"])[0]
+    record = trials.run_trial(spec)
+    assert record["error"].startswith("no grasp") and record["success"] is False
+    ran = {"scenario": "sphere_pinch", "feedback": "estimated", "trial": 1, "seed": 1,
+           "success": True, "force_error_N": 0.1}
+    summary = trials.summarize([record, ran])["estimated"]
+    assert (summary["n"], summary["not_run"], summary["successes"]) == (1, 1, 1)
+    only_errors = trials.summarize([record])["estimated"]
+    assert only_errors["n"] == 0 and only_errors["success_rate"] is None
+    document = {"scenario": "sphere_pinch", "feedback": {"estimated": {**only_errors,
+                                                                     "records": [record]}}}
+    assert "0/0 (1 not run)" in trials.format_summary(document)
+
+    def other_failure(scenario, **_):
+        raise RuntimeError("something else broke")
+
+    monkeypatch.setattr(geodex_drake.experiment, "RunExperiment", other_failure)
+    with pytest.raises(RuntimeError, match="something else broke"):
+        trials.run_trial(spec)
