@@ -62,14 +62,15 @@ def _BuildStation(scenario: Scenario, *, meshcat=None) -> Station:
         raise ValueError(f"object {scenario.object!r} is not a body of the scenario's models")
     object_body = plant.GetBodyByName(scenario.object)
 
-    q0 = _grasp_positions(plant, object_body, scenario)
+    ik = _IkPlant.build(scenario)
+    q0 = _grasp_positions(plant, ik, scenario)
     plant.SetDefaultPositions(q0)
     hand_reference = planned_contacts = None
     if scenario.pivot is None:
         arm_trajectory = _arm_trajectory(plant, q0, scenario)
     else:
         arm_trajectory, hand_reference, planned_contacts = _pivot_motion(
-            plant, object_body, q0, scenario)
+            plant, object_body, q0, scenario, ik)
 
     systems = AddGeodexControl(
         builder, plant, object_body=object_body, object_params=scenario.object_params,
@@ -144,7 +145,7 @@ class _IkPlant:
                           link_clearance=grasp.link_clearance, avoid_bodies=table, **options)
 
 
-def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:
+def _grasp_positions(plant, ik: _IkPlant, scenario: Scenario) -> np.ndarray:
     """The plant's positions at the start: the object where the models put it, the arm
     and hand at the grasp (inverse kinematics)."""
     context = plant.CreateDefaultContext()
@@ -153,8 +154,7 @@ def _grasp_positions(plant, object_body, scenario: Scenario) -> np.ndarray:
         if not plant.HasJointNamed(name):
             raise ValueError(f"grasp.nominal_positions: no joint named {name!r}")
         nominal[plant.GetJointByName(name).position_start()] = value
-    return _IkPlant.build(scenario).solve_grasp(scenario, plant.GetPositions(context),
-                                                nominal=nominal)
+    return ik.solve_grasp(scenario, plant.GetPositions(context), nominal=nominal)
 
 
 def _arm_trajectory(plant, q0, scenario: Scenario) -> PiecewisePolynomial:
@@ -222,7 +222,7 @@ def _smooth(times, columns) -> PiecewisePolynomial:
                                                     zero_end_point_derivatives=True)
 
 
-def _pivot_motion(plant, object_body, q0, scenario: Scenario):
+def _pivot_motion(plant, object_body, q0, scenario: Scenario, ik: _IkPlant):
     """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle),
     the fingers' reference (the grasp's contacts kept on the turning object, by IK with
     the arm on its path) and the planned contacts."""
@@ -239,7 +239,6 @@ def _pivot_motion(plant, object_body, q0, scenario: Scenario):
     arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
     hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
     hand_columns, q = [], q0.copy()
-    ik = _IkPlant.build(scenario)
     for turn, arm_column in zip(turns, arm_columns):
         if spec.arm_fraction == 1.0:  # the hand's base does it all; the fingers hold
             hand_columns.append(q0[hand_q])
