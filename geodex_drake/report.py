@@ -39,6 +39,11 @@ def _mean_std_text(stats) -> str:
     return f"{stats['mean']:.3f} +- {std:.3f}" if std is not None else f"{stats['mean']:.3f}"
 
 
+def _median_text(values) -> str:
+    values = [float(v) for v in values if v is not None]
+    return f"{np.median(values):.2f}" if values else "-"
+
+
 def table_iii_rows(documents) -> list[dict]:
     """One row per scenario and feedback signal of the trial documents."""
     rows = []
@@ -54,6 +59,8 @@ def table_iii_rows(documents) -> list[dict]:
                            if judged else "-"),
                 "force error, successes [N]": _mean_std_text(errors["success"]),
                 "force error, failures [N]": _mean_std_text(errors["failure"]),
+                "rotation in the hand, median [deg]": _median_text(
+                    r.get("object_rotation_deg") for r in stats["records"]),
                 "paper (hardware)": PAPER_SUCCESS.get((document["scenario"], feedback), "-")})
     return rows
 

@@ -11,7 +11,7 @@ from geodex_drake.report import (WriteReport, estimator_errors, plot_angles,
 def _document(angles=False):
     def record(feedback, trial, success, error):
         r = {"scenario": "wrench_grasp", "feedback": feedback, "trial": trial, "seed": trial,
-             "success": success, "force_error_N": error}
+             "success": success, "force_error_N": error, "object_rotation_deg": 0.5 + trial}
         if angles:
             times = np.linspace(0, 1, 11)
             r.update(angle_times_s=times.tolist(), angle_deg=(58 - 28 * times + trial).tolist(),
@@ -41,6 +41,7 @@ def test_table_iii_rows_and_files(tmp_path):
     assert rows[0]["force error, successes [N]"] == "0.110 +- 0.010"
     assert rows[0]["force error, failures [N]"] == "0.130"  # one trial: no std
     assert rows[1]["force error, successes [N]"] == "-"
+    assert rows[0]["rotation in the hand, median [deg]"] == "2.00"  # 0.5, 1.5, 2.5, 3.5
     md, path = write_table(rows, tmp_path, "table_iii")
     assert md.read_text().count("\n") == 4 and "| wrench_grasp | raw |" in md.read_text()
     with path.open() as stream:
