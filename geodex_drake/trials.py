@@ -437,8 +437,9 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
 def _interval_text(stats) -> str:
     if stats["mean"] is None:
         return "-"
-    std = "-" if stats["std"] is None else f"{stats['std']:.3f}"
-    return f"{stats['mean']:.3f} +- {std} ({stats['n']})"
+    if stats["std"] is None:  # one trial
+        return f"{stats['mean']:.3f} ({stats['n']})"
+    return f"{stats['mean']:.3f} +- {stats['std']:.3f} ({stats['n']})"
 
 
 def format_summary(document) -> str:
