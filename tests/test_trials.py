@@ -230,3 +230,20 @@ def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
     monkeypatch.setattr(geodex_drake.experiment, "RunExperiment", other_failure)
     with pytest.raises(RuntimeError, match="something else broke"):
         trials.run_trial(spec)
+
+
+@pytest.mark.parametrize("scenario", ["wrench_grasp", "cylinder_grasp"])
+def test_twenty_trials_in_ci_short_form(scenario, tmp_path):
+    """The acceptance runs (`trials SCENARIO --n 20`, both feedbacks) in CI's short form:
+    0.3 s of simulated time per trial on two workers. The full runs are in the README."""
+    path = tmp_path / "trials.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "geodex_drake", "trials", scenario, "--n", "20", "--workers",
+         "2", "--duration", "0.3", "--quiet", "--json", str(path)],
+        capture_output=True, text=True, timeout=1800)
+    assert result.returncode == 0, result.stderr
+    document = json.loads(path.read_text())
+    for feedback in ("estimated", "raw"):
+        stats = document["feedback"][feedback]
+        assert stats["n"] + stats["not_run"] == 20 and len(stats["records"]) == 20
+    assert f"{scenario} (seeds 0-19)" in result.stdout
