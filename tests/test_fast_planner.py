@@ -6,13 +6,10 @@ import numpy as np
 import pytest
 
 from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateContactsError,
-                                   FEPlane, PlanningError, TrajectoryPlan, build_problems,
-                                   plan_forces, plan_trajectory, plan_trajectory_arrays)
-from geodex_drake.geometry.batch import (fe_plane_arrays, fe_plane_arrays_3, small_solve,
-                                         verify_basis)
+                                   PlanningError, TrajectoryPlan, fe_plane_groups, plan_forces,
+                                   plan_trajectory, plan_trajectory_arrays)
 from geodex_drake.geometry.examples import (SHAPES, moving_grasp_arrays,
                                             moving_ring_grasp_arrays, surface_point)
-from geodex_drake.geometry.lp import _check_basis
 
 
 def random_trajectory(rng, *, fingers, steps, shape, bunch=False):
@@ -67,8 +64,11 @@ def assert_same(results, expected):
             continue
         assert not isinstance(got, Exception), (k, got)
         np.testing.assert_allclose(got.forces, want.forces, atol=1e-6)
-        assert set(got.active_rows) == set(want.active_rows), k
         np.testing.assert_allclose(got.margins, want.margins, atol=1e-6)
+        # The same vertex; where it is degenerate (more than d rows tight), either
+        # planner may name another d of its tight rows.
+        for plan in (got, want):
+            assert np.all(np.abs(plan.margins[list(plan.active_rows)]) <= 1e-9), k
         assert got.min_margin >= -1e-9  # every plan is feasible
         np.testing.assert_allclose(got.plane.lift(got.center), got.forces.ravel(), atol=1e-9)
 
@@ -194,77 +194,56 @@ def test_no_nan_in_the_arrays_of_failed_steps():
     assert np.all(result.forces[~result.ok] == 0) and np.all(result.active_rows[~result.ok] == -1)
 
 
-@pytest.mark.parametrize("fingers", [3, 4, 5, 8, 16])
-def test_closed_form_fe_planes_equal_the_svd(fingers):
+def svd_reference(contacts):
+    """The FE-plane's projector B B^T and f0 of one ContactSet, from numpy's SVD."""
+    A_T, g = contacts.equilibrium_matrix(), contacts.gravity_wrench
+    _, s, Vt = np.linalg.svd(A_T)
+    rank = int(np.sum(s > 1e-9 * s[0]))
+    B = Vt[rank:].T
+    return B @ B.T, np.linalg.pinv(A_T) @ -g
+
+
+@pytest.mark.parametrize("fingers", [2, 3, 4, 5, 8, 16])
+def test_fe_planes_equal_the_svd(fingers):
+    """The one FE-plane construction (closed form where certified, the SVD elsewhere)
+    against numpy's SVD, per step."""
     rng = np.random.default_rng(fingers)
-    trajectory = random_trajectory(rng, fingers=fingers, steps=6, shape="sphere")
-    B, f0, certified = fe_plane_arrays(trajectory.positions, trajectory.com, trajectory.gravity,
-                                       trajectory.mass)
-    assert certified.all() and B.shape == (3 * fingers, 3 * fingers - 6, 6)
+    if fingers == 2:
+        positions, normals = moving_ring_grasp_arrays(6, 2)
+        trajectory = ContactTrajectory(positions=positions, normals=normals, mass=0.3)
+    else:
+        trajectory = random_trajectory(rng, fingers=fingers, steps=6, shape="sphere")
+    groups, errors = fe_plane_groups(trajectory)
+    (d, (steps, B, f0)), = groups.items()
+    assert not errors and steps.tolist() == list(range(6))
+    assert d == (1 if fingers == 2 else 3 * fingers - 6)
     for k in range(6):
-        plane = FEPlane.from_contacts(trajectory.step(k))
+        projector, f0_svd = svd_reference(trajectory.step(k))
         b = B[:, :, k]
-        np.testing.assert_allclose(b.T @ b, np.eye(b.shape[1]), atol=1e-12)
-        np.testing.assert_allclose(b @ b.T, plane.B @ plane.B.T, atol=1e-8)
-        np.testing.assert_allclose(f0[:, k], plane.f0, atol=1e-8)
+        np.testing.assert_allclose(b.T @ b, np.eye(d), atol=1e-12)
+        np.testing.assert_allclose(b @ b.T, projector, atol=1e-8)
+        np.testing.assert_allclose(f0[:, k], f0_svd, atol=1e-8)
         A_T = trajectory.step(k).equilibrium_matrix()
         np.testing.assert_allclose(A_T @ f0[:, k], -trajectory.step(k).gravity_wrench,
-                                   atol=1e-12)
+                                   atol=1e-10)
         np.testing.assert_allclose(A_T @ b, 0.0, atol=1e-12)
 
 
-def test_three_contact_closed_form_equals_the_general_one():
-    rng = np.random.default_rng(3)
-    trajectory = random_trajectory(rng, fingers=3, steps=20, shape="box")
-    args = (trajectory.positions, trajectory.com, trajectory.gravity, trajectory.mass)
-    B3, f03, ok3 = fe_plane_arrays_3(*args)
-    B, f0, ok = fe_plane_arrays(*args)
-    assert ok3.all() and ok.all()
-    np.testing.assert_allclose(np.einsum("idl,jdl->ijl", B3, B3), np.einsum("idl,jdl->ijl", B, B),
-                               atol=1e-12)
-    np.testing.assert_allclose(np.einsum("idl,iel->del", B3, B3),
-                               np.broadcast_to(np.eye(3)[:, :, None], (3, 3, 20)), atol=1e-12)
-    np.testing.assert_allclose(f03, f0, atol=1e-12)
-    line = np.array([[[0.03, 0, 0.01], [0.03, 0, -0.01], [0.03, 0, 0.0]]])
-    assert not fe_plane_arrays_3(line, np.zeros(3), np.array([0, 0, -9.81]), 0.3)[2][0]
-
-
-def test_contacts_on_a_line_are_not_certified():
+def test_contacts_on_a_line_get_the_svd_s_rank_deficient_plane():
+    """Three contacts on one line are not certified for the closed form: the SVD finds
+    their rank 5 plane (d = 4) when gravity has no torque about the line (a vertical
+    line), and reports that they cannot hold the weight when it has (a level one)."""
     positions = np.array([[[0.03, 0, 0.01], [0.03, 0, -0.01], [0.03, 0, 0.0]],
-                          [[0.03, 0, 0.01], [0.03, 1e-9, -0.01], [0.03, 0, 0.0]],
-                          [[0.03, 0, 0.01], [-0.03, 0.02, 0], [-0.03, -0.02, 0]]])
-    _, _, certified = fe_plane_arrays(positions, np.zeros(3), np.array([0, 0, -9.81]), 0.3)
-    assert certified.tolist() == [False, False, True]
-
-
-@pytest.mark.parametrize("d", [1, 2, 3, 4, 6])
-def test_small_solve_and_verify_basis_match_numpy_and_check_basis(d):
-    rng = np.random.default_rng(d)
-    L = 25
-    A = rng.normal(size=(d, d, L))
-    b = rng.normal(size=(d, L))
-    expected = np.linalg.solve(np.moveaxis(A, -1, 0), b.T[:, :, None])[:, :, 0].T
-    np.testing.assert_allclose(small_solve(A, b), expected, rtol=1e-9, atol=1e-9)
-    singular = A.copy()
-    singular[:, :, 3] = 0.0
-    with pytest.raises(np.linalg.LinAlgError):
-        small_solve(singular, b)
-    problems = [p for p in build_problems(ContactTrajectory(
-        *moving_grasp_arrays(L), friction=0.9, sigma=0.5, mass=0.3)) if d == 3] or None
-    if problems:
-        G = np.stack([p.C_fe for p in problems], axis=-1)
-        h = np.stack([p.h for p in problems], axis=-1)
-        w = np.stack([p.cost for p in problems], axis=-1)
-        tol = np.full(L, 1e-9 * 10)
-        basis = plan_forces(ContactSet(*[a[0] for a in moving_grasp_arrays(L)], friction=0.9,
-                                       sigma=0.5, mass=0.3)).active_rows
-        good, x, slack = verify_basis(G, h, w, tol, basis)
-        for k, p in enumerate(problems):
-            one = _check_basis(p.C_fe, p.cost, p.h, basis, 1e-9 * 10)
-            assert good[k] == (one is not None)
-            if one is not None:
-                np.testing.assert_allclose(x[:, k], one.x, atol=1e-10)
-                np.testing.assert_allclose(slack[:, k], p.C_fe @ one.x - p.h, atol=1e-10)
+                          [[0.03, 0, 0.01], [0.03, 1e-12, -0.01], [0.03, 0, 0.0]],
+                          [[0.03, 0, 0.01], [-0.03, 0.02, 0], [-0.03, -0.02, 0]],
+                          [[0.01, 0, 0.0], [-0.01, 0, 0.0], [0.0, 0, 0.0]]])
+    normals = np.tile([[-1.0, 0, 0]], (4, 3, 1))
+    trajectory = ContactTrajectory(positions=positions, normals=normals, mass=0.3,
+                                   com=[0.03, 0.0, 0.02], gravity=[[0, 0, -9.81]] * 3
+                                   + [[0, -9.81, 0]])
+    groups, errors = fe_plane_groups(trajectory)
+    assert groups[4][0].tolist() == [0, 1] and groups[3][0].tolist() == [2]
+    assert list(errors) == [3] and isinstance(errors[3], DegenerateContactsError)
 
 
 def test_estimator_fast_path_and_cache_give_the_built_estimate():

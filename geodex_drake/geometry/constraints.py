@@ -18,7 +18,6 @@ which is what lets a trajectory warm-start each step from the previous one's row
 from __future__ import annotations
 
 import dataclasses as dc
-import functools
 
 import numpy as np
 
@@ -26,26 +25,59 @@ FAMILIES = ("friction", "min_force", "max_force")
 FRICTION, MIN_FORCE, MAX_FORCE = range(3)
 
 
-@functools.lru_cache(maxsize=16)
-def _edge_angles(edges: int) -> tuple[np.ndarray, np.ndarray]:
-    theta = 2.0 * np.pi * np.arange(edges) / edges
-    return np.cos(theta), np.sin(theta)
+@dc.dataclass(frozen=True, eq=False)
+class RowLayout:
+    """The rows of C f >= d of one kind of contact set, the same at every step.
 
+    Row r reads  K[r] . (F_c f_c) >= bounds[r], c = contact[r], with F_c the contact's
+    frame (rows n, t1, t2; `contact_frames`): its direction is u_r = K[r] F_c.
+    Friction rows have K = (mu cos(pi/k), -cos theta_j, -sin theta_j), min-force rows
+    (1, 0, 0), max-force rows (-1, 0, 0).
+    """
 
-@functools.lru_cache(maxsize=64)
-def _row_layout(is_finger: tuple, edges: int, has_max_force: bool):
-    """(contact, family) of each row."""
-    n = len(is_finger)
-    fingers = np.flatnonzero(is_finger)
-    contact = [np.repeat(np.arange(n), edges), fingers]
-    family = [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
-    if has_max_force:
-        contact.append(fingers)
-        family.append(np.full(len(fingers), MAX_FORCE))
-    contact, family = np.concatenate(contact), np.concatenate(family)
-    contact.setflags(write=False)
-    family.setflags(write=False)
-    return contact, family
+    contact: np.ndarray     # (m,) the contact each row acts on
+    family: np.ndarray      # (m,) index into FAMILIES
+    bounds: np.ndarray      # (m,) d_r [N]
+    K: np.ndarray           # (m, 3) the row in its contact's frame
+
+    @classmethod
+    def build(cls, contacts, *, min_force: float, edges: int = 12,
+              max_force: float | None = None) -> "RowLayout":
+        check_planner_arguments(min_force, edges, max_force)
+        edges = int(edges)
+        n = contacts.num_contacts
+        fingers = contacts.finger_indices
+        theta = 2.0 * np.pi * np.arange(edges) / edges
+        inset = np.cos(np.pi / edges) * contacts.friction
+        friction = np.stack([np.repeat(inset, edges), np.tile(-np.cos(theta), n),
+                             np.tile(-np.sin(theta), n)], axis=1)
+        normal = np.zeros((len(fingers), 3))
+        normal[:, 0] = 1.0
+        K, contact, family = [friction, normal], [np.repeat(np.arange(n), edges), fingers], \
+            [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
+        bounds = [np.zeros(n * edges), np.full(len(fingers), float(min_force))]
+        if max_force is not None:
+            K.append(-normal)
+            contact.append(fingers)
+            family.append(np.full(len(fingers), MAX_FORCE))
+            bounds.append(np.full(len(fingers), -float(max_force)))
+        arrays = [np.concatenate(a) for a in (contact, family, bounds, K)]
+        for array in arrays:
+            array.setflags(write=False)
+        return cls(*arrays)
+
+    @property
+    def num_rows(self) -> int:
+        return len(self.bounds)
+
+    @property
+    def row_norms(self) -> np.ndarray:
+        """(m,) ||u_r|| (frames are orthonormal), to express slacks in N."""
+        return np.linalg.norm(self.K, axis=1)
+
+    def directions(self, frames) -> np.ndarray:
+        """u_r = K[r] F_c for frames (..., n, 3, 3): (..., m, 3)."""
+        return np.einsum("mk,...mkj->...mj", self.K, frames[..., self.contact, :, :])
 
 
 def check_planner_arguments(min_force, edges, max_force) -> None:
@@ -68,50 +100,17 @@ def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, _cross(n, t1)
 
 
+def contact_frames(normals: np.ndarray) -> np.ndarray:
+    """The frame F = (n; t1; t2) of each normal (..., 3) as rows: (..., 3, 3)."""
+    t1, t2 = tangent_bases(normals)
+    return np.stack([np.asarray(normals), t1, t2], axis=-2)
+
+
 def _cross(a, b):
     """a x b over the last axis (np.cross is slow on small arrays)."""
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
-def constraint_rows(contacts, *, min_force: float, edges: int = 12,
-                    max_force: float | None = None):
-    """The rows of C f >= d for a ContactSet, or for every step of a
-    ContactTrajectory at once.
-
-    Returns (directions (..., m, 3), contact (m,), bounds (m,), family (m,)).
-    """
-    check_planner_arguments(min_force, edges, max_force)
-    edges = int(edges)
-    contact, family = _row_layout(tuple(contacts.is_finger), edges, max_force is not None)
-    normals = contacts.normals
-    t1, t2 = tangent_bases(normals)
-    cos_t, sin_t = _edge_angles(edges)
-    inset = (np.cos(np.pi / edges) * contacts.friction)[:, None, None]
-    friction_rows = (inset * normals[..., None, :] - cos_t[:, None] * t1[..., None, :]
-                     - sin_t[:, None] * t2[..., None, :])
-    friction_rows = friction_rows.reshape(normals.shape[:-2] + (-1, 3))
-    finger_normals = normals[..., contacts.finger_indices, :]
-    blocks = [friction_rows, finger_normals] + ([-finger_normals] if max_force is not None else [])
-    bounds = np.zeros(len(family))
-    bounds[family == MIN_FORCE] = min_force
-    if max_force is not None:
-        bounds[family == MAX_FORCE] = -max_force
-    return np.concatenate(blocks, axis=-2), contact, bounds, family
-
-
-def rows_in_fe_coordinates(directions, contact, bounds, B, f0):
-    """(C_fe, d_fe) with C_fe x >= d_fe  <=>  C (B x + f0) >= d, batched over a
-    leading axis: directions (T, m, 3), B (T, 3n, d), f0 (T, 3n).
-
-    C_fe = C B and d_fe = d - C f0 (the paper's eq. 3 leaves out the f0 shift).
-    """
-    T, n3, d = B.shape
-    B3 = B.reshape(T, n3 // 3, 3, d)[:, contact]      # (T, m, 3, d)
-    F0 = f0.reshape(T, n3 // 3, 3)[:, contact]        # (T, m, 3)
-    C_fe = np.einsum("tmk,tmkd->tmd", directions, B3)
-    return C_fe, bounds - np.einsum("tmk,tmk->tm", directions, F0)
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -127,9 +126,10 @@ class ConstraintSet:
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
               max_force: float | None = None) -> "ConstraintSet":
-        directions, contact, bounds, family = constraint_rows(
-            contacts, min_force=min_force, edges=edges, max_force=max_force)
-        return cls(directions, contact, bounds, family, contacts.num_contacts)
+        """The rows of a ContactSet."""
+        layout = RowLayout.build(contacts, min_force=min_force, edges=edges, max_force=max_force)
+        return cls(layout.directions(contact_frames(contacts.normals)), layout.contact,
+                   layout.bounds, layout.family, contacts.num_contacts)
 
     @property
     def num_rows(self) -> int:
@@ -152,10 +152,10 @@ class ConstraintSet:
         return self.apply(forces) - self.bounds
 
     def in_fe_coordinates(self, plane) -> tuple[np.ndarray, np.ndarray]:
-        """(C_fe, d_fe) on one FE-plane; see `rows_in_fe_coordinates`."""
-        C_fe, d_fe = rows_in_fe_coordinates(self.directions[None], self.contact, self.bounds,
-                                            plane.B[None], plane.f0[None])
-        return C_fe[0], d_fe[0]
+        """(C_fe, d_fe) with C_fe x >= d_fe  <=>  C (B x + f0) >= d on one FE-plane:
+        C_fe = C B and d_fe = d - C f0 (the paper's eq. 3 leaves out the f0 shift)."""
+        C = self.dense()
+        return C @ plane.B, self.bounds - C @ plane.f0
 
     def describe_rows(self, rows) -> str:
         """'friction (contacts 0, 2); min_force (contact 1)' for the given rows."""

@@ -148,6 +148,14 @@ class _Contacts:
         A_T[..., 3:, :] = np.swapaxes(skews, -3, -2).reshape(p.shape[:-2] + (3, 3 * n))
         return A_T
 
+    def net_wrench(self, forces) -> np.ndarray:
+        """A^T f + g (6,), or (T, 6): the net force and the net torque about the COM
+        on the object of contact forces (n, 3) or (T, n, 3) and gravity [N, N*m]."""
+        forces = np.asarray(forces, dtype=float)
+        arms = self.positions - np.asarray(self.com)[..., None, :]
+        force = forces.sum(axis=-2) + self.mass * self.gravity
+        return np.concatenate([force, np.cross(arms, forces).sum(axis=-2)], axis=-1)
+
     def measurement_matrix(self) -> np.ndarray:
         """N (3n x n, or T x 3n x n): column j is Extend(n_j), the unit normal of
         contact j in its block of the stacked force vector."""
@@ -211,19 +219,21 @@ class ContactTrajectory(_Contacts):
 
     @classmethod
     def from_contact_sets(cls, contact_sets) -> "ContactTrajectory":
-        """Stacks ContactSets that share their contacts' kinds, friction, sensors and mass."""
+        """Stacks ContactSets that share their contacts (`same_contacts`); every field
+        of the sets survives."""
+        contact_sets = list(contact_sets)
+        if not contact_sets:
+            raise ValueError("contact_sets must hold at least one ContactSet, got []")
         first = contact_sets[0]
         for k, c in enumerate(contact_sets):
-            if not (np.array_equal(c.is_finger, first.is_finger)
-                    and np.array_equal(c.friction, first.friction)
-                    and np.array_equal(c.sigma, first.sigma) and c.mass == first.mass
-                    and c.torque_tolerance == first.torque_tolerance):
+            if not same_contacts(c, first):
                 raise ValueError(f"contact_sets[{k}] does not share the first set's contacts "
-                                 f"(is_finger, friction, sigma, mass)")
+                                 f"(number, is_finger, friction, sigma, mass, torque_tolerance)")
         return cls(positions=[c.positions for c in contact_sets],
                    normals=[c.normals for c in contact_sets], friction=first.friction,
                    is_finger=first.is_finger, sigma=first.sigma, mass=first.mass,
-                   com=[c.com for c in contact_sets], gravity=[c.gravity for c in contact_sets])
+                   com=[c.com for c in contact_sets], gravity=[c.gravity for c in contact_sets],
+                   torque_tolerance=first.torque_tolerance)
 
     @property
     def num_steps(self) -> int:
@@ -242,6 +252,15 @@ class ContactTrajectory(_Contacts):
     def __repr__(self):
         return (f"ContactTrajectory(num_steps={self.num_steps}, num_contacts={self.num_contacts}, "
                 f"num_fingers={self.num_fingers}, mass={self.mass})")
+
+
+def same_contacts(a: _Contacts, b: _Contacts) -> bool:
+    """True when a and b have the same contacts at possibly other places: the same
+    number and kinds, friction, sensors, mass and torque tolerance (what a
+    ContactTrajectory shares between its steps)."""
+    return (a.num_contacts == b.num_contacts and np.array_equal(a.is_finger, b.is_finger)
+            and np.array_equal(a.friction, b.friction) and np.array_equal(a.sigma, b.sigma)
+            and a.mass == b.mass and a.torque_tolerance == b.torque_tolerance)
 
 
 def _at(vector, k):

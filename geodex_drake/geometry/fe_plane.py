@@ -8,12 +8,22 @@ FE-coordinates. Because f0 lies in range(A), B^T f0 = 0 and
 ||f||^2 = ||x||^2 + ||f0||^2.
 
 B is unique only up to a rotation of R^d: FE-coordinates from two different
-FEPlane objects are not comparable. Compare forces, or constraint rows.
+FEPlane objects are not comparable. Compare forces, or constraint rows. There is
+one construction, `fe_plane_groups`, so every planner sees the same B:
+
+- a configuration of n >= 3 contacts that is certified full rank gets its plane in
+  closed form, with numpy arithmetic along the step axis (a batched LAPACK SVD
+  costs about 6 us a 6 x 9 matrix, most of it per-matrix overhead; see
+  `_closed_form`);
+- the others (two contacts, contacts on or near one line) get it from the SVD of
+  A^T, which is rank-aware and reports the configurations that cannot balance the
+  weight (`DegenerateContactsError`).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 
 import numpy as np
 
@@ -23,6 +33,9 @@ RANK_TOLERANCE = 1e-9
 # that a least-squares f0 balances the weight's force exactly and leaves any residual
 # in the torque that point contacts cannot carry. null(A^T) does not change.
 FORCE_ROW_WEIGHT = 1e4
+# A step is built in closed form only if it is full rank for the SVD with this
+# margin (the SVD's singular values are good to about 1e-16 of the largest).
+_CERTIFY_MARGIN = 10.0
 
 
 class DegenerateContactsError(ValueError):
@@ -47,11 +60,11 @@ class FEPlane:
     def from_contacts(cls, contacts) -> "FEPlane":
         """The FE-plane of a ContactSet; raises DegenerateContactsError if no
         contact forces balance the weight."""
-        planes = fe_planes(contacts.equilibrium_matrix()[None], contacts.gravity_wrench[None],
-                           torque_tolerance=contacts.torque_tolerance)
-        if isinstance(planes[0], Exception):
-            raise planes[0]
-        return planes[0]
+        groups, errors = fe_plane_groups(contacts)
+        if errors:
+            raise errors[0]
+        (_, B, f0), = groups.values()
+        return cls(B=B[:, :, 0], f0=f0[:, 0], rank=B.shape[0] - B.shape[1])
 
     @property
     def dimension(self) -> int:
@@ -71,15 +84,57 @@ class FEPlane:
         return self.B @ x + self.f0
 
 
-def fe_planes(A_T: np.ndarray, g: np.ndarray, *, torque_tolerance: float = 0.0) -> list:
-    """The FE-planes of T configurations at once: A_T is (T, 6, 3n), g is (T, 6).
+def fe_plane_groups(contacts) -> tuple[dict, dict]:
+    """The FE-planes of every step of a ContactTrajectory (a ContactSet is one step).
 
-    One batched SVD. Returns one FEPlane per step, or a DegenerateContactsError in
-    the place of a step whose contacts cannot balance the weight: the least-squares
-    force leaves a net force, or a net torque above `torque_tolerance` [N*m] (see
-    ContactSet.torque_tolerance). Within the tolerance, f0 is the least-squares force,
-    which balances the weight up to a torque the point contacts cannot carry.
+    Returns ({d: (steps (L,), B (3n, d, L), f0 (3n, L))}, {step: DegenerateContactsError}):
+    the steps grouped by their plane's dimension d, in order, with the step axis last
+    (so that numpy's loops run along it), and the steps whose contacts cannot balance
+    the weight.
     """
+    positions = np.asarray(contacts.positions)
+    batched = positions.ndim == 3
+    positions = positions if batched else positions[None]
+    T, n, _ = positions.shape
+    com, gravity = np.atleast_2d(contacts.com), np.atleast_2d(contacts.gravity)  # (T or 1, 3)
+    groups, errors = {}, {}
+    if n >= 3:
+        B, f0, certified = _closed_form(positions, com, gravity, contacts.mass)
+        rest = np.flatnonzero(~certified)
+    else:
+        B = f0 = None
+        certified = np.zeros(T, dtype=bool)
+        rest = np.arange(T)
+    extra = {}
+    if rest.size:
+        A_T = contacts.equilibrium_matrix()
+        A_T = A_T[rest] if batched else A_T[None]
+        g = np.broadcast_to(contacts.gravity_wrench, (T, 6))[rest]
+        for step, plane in zip(rest, _svd_planes(A_T, g, contacts.torque_tolerance)):
+            if isinstance(plane, DegenerateContactsError):
+                errors[int(step)] = plane
+            elif B is not None and plane.dimension == B.shape[1]:
+                B[:, :, step], f0[:, step] = plane.B, plane.f0
+                certified[step] = True
+            else:
+                extra.setdefault(plane.dimension, []).append((int(step), plane))
+    if B is not None and certified.any():
+        steps = np.flatnonzero(certified)
+        groups[B.shape[1]] = (steps, B, f0) if steps.size == T else \
+            (steps, B[:, :, steps], f0[:, steps])
+    for dimension, items in extra.items():
+        groups[dimension] = (np.array([s for s, _ in items]),
+                             np.stack([p.B for _, p in items], axis=-1),
+                             np.stack([p.f0 for _, p in items], axis=-1))
+    return dict(sorted(groups.items())), errors
+
+
+def _svd_planes(A_T: np.ndarray, g: np.ndarray, torque_tolerance: float) -> list:
+    """The FE-planes of T configurations (A_T (T, 6, 3n), g (T, 6)) by one batched SVD:
+    one FEPlane per step, or a DegenerateContactsError in the place of a step whose
+    least-squares force leaves a net force, or a net torque above `torque_tolerance`
+    [N*m] (ContactSet.torque_tolerance). Within the tolerance, f0 is the least-squares
+    force, which balances the weight up to a torque the point contacts cannot carry."""
     weights = np.r_[np.full(3, FORCE_ROW_WEIGHT), np.ones(3)]
     U, s, Vt = np.linalg.svd(A_T * weights[:, None])
     ranks = np.sum(s > RANK_TOLERANCE * s[:, :1], axis=1)
@@ -92,17 +147,110 @@ def fe_planes(A_T: np.ndarray, g: np.ndarray, *, torque_tolerance: float = 0.0) 
         wrench = np.einsum("tij,tj->ti", A_T[steps], f0) + g[steps]
         force_residual = np.linalg.norm(wrench[:, :3], axis=1)
         torque_residual = np.linalg.norm(wrench[:, 3:], axis=1)
-        residual = np.hypot(force_residual, torque_residual)
         bases = np.swapaxes(Vt[steps, rank:], 1, 2)
         for k, step in enumerate(steps):
             exact = 1e-9 * max(1.0, float(np.linalg.norm(g[step])))
             if force_residual[k] > exact or torque_residual[k] > exact + torque_tolerance:
+                residual = np.hypot(force_residual[k], torque_residual[k])
                 planes[step] = DegenerateContactsError(
                     f"no contact forces at these {A_T.shape[2] // 3} contacts balance the "
                     f"object's weight (rank of A^T is {rank}; the best least-squares force "
-                    f"leaves a net wrench of {residual[k]:.3g}): point contacts on one line "
+                    f"leaves a net wrench of {residual:.3g}): point contacts on one line "
                     f"cannot resist a torque about that line, so with two contacts the COM "
                     f"must lie in the plane through both contact points along gravity")
             else:
                 planes[step] = FEPlane(B=bases[k], f0=f0[k], rank=int(rank))
     return planes
+
+
+@functools.lru_cache(maxsize=64)
+def _helmert(n: int) -> np.ndarray:
+    """An orthogonal n x n matrix whose first row is 1/sqrt(n) (read-only)."""
+    H = np.zeros((n, n))
+    H[0] = 1.0 / np.sqrt(n)
+    for j in range(1, n):
+        H[j, :j] = 1.0 / np.sqrt(j * (j + 1))
+        H[j, j] = -j / np.sqrt(j * (j + 1))
+    H.setflags(write=False)
+    return H
+
+
+def _closed_form(positions, com, gravity, mass):
+    """Closed-form FE-planes of L configurations of n >= 3 contacts.
+
+    - Shift the torque equation to the contacts' centroid pbar: with p'_i = p_i - pbar
+      and c' = pbar - com, A^T f = -g reads  sum f_i = -m gravity  and
+      sum p'_i x f_i = m c' x gravity.
+    - In an orthonormal basis of R^n whose first vector is 1/sqrt(n) (a Helmert
+      matrix H), g_0 = sum f_i / sqrt(n) takes the first equation alone, and the
+      torque equation acts on the rest, g_1..g_{n-1}, through
+      W^T = [skew(q_1) ... skew(q_{n-1})] with q_j = sum_i H[j, i] p'_i
+      (W^T W = J, the contacts' second-moment tensor about pbar).
+    - One 3-column Householder QR of W (M x 3, M = 3(n-1)) gives both the orthonormal
+      complement of range(W), which is the basis B (lifted back through H), and
+      f0 = H^T [-m gravity / sqrt(n); Q_W R^-T (m c' x gravity)], the least-norm force.
+
+    A step is certified when it is full rank for the SVD of `_svd_planes` with
+    _CERTIFY_MARGIN to spare: with J = R^T R, lambda_min(J) >= det(J) / c2(J) (c2 the
+    sum of the principal 2 x 2 minors) bounds A^T's smallest singular value from below.
+
+    Args: positions (L, n, 3), com and gravity (L, 3) or (1, 3), mass.
+    Returns (B (3n, d, L), f0 (3n, L), certified (L,) bool), d = 3n - 6; B and f0 are
+    meaningful only where `certified`.
+    """
+    L, n, _ = positions.shape
+    H = _helmert(n)
+    P = np.ascontiguousarray(np.moveaxis(positions, 0, -1)).reshape(n, 3 * L)
+    q = (H[1:] @ P).reshape(n - 1, 3, L)                  # centred: H[1:] 1 = 0
+    M, d = 3 * (n - 1), 3 * n - 6
+    # W (M, 3, L): the blocks -skew(q_j), so that W^T g = sum_j q_j x g_j.
+    W = np.zeros((n - 1, 3, 3, L))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = q[:, 2], -q[:, 1], q[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = -q[:, 2], q[:, 1], -q[:, 0]
+    R = W.reshape(M, 3, L)
+    V = np.zeros((M, 3, L))
+    tau = np.empty((3, L))
+    for k in range(3):  # Householder QR of W, column by column
+        v = V[k:, k]
+        v[...] = R[k:, k]
+        norm = np.sqrt(np.sum(v * v, axis=0))
+        v[0] += np.copysign(norm, v[0])                   # v = x + sign(x_0) ||x|| e_1
+        vv = np.sum(v * v, axis=0)
+        tau[k] = 2.0 / np.where(vv > 0, vv, np.inf)
+        block = R[k:, k:]
+        block -= v[:, None, :] * (tau[k] * np.einsum("il,ijl->jl", v, block))
+    r0, r1, r2 = R[0, 0], R[1, 1], R[2, 2]
+    det = (r0 * r1 * r2) ** 2
+    j00, j11, j22 = r0 * r0, R[0, 1] ** 2 + r1 * r1, R[0, 2] ** 2 + R[1, 2] ** 2 + r2 * r2
+    j01, j02, j12 = r0 * R[0, 1], r0 * R[0, 2], R[0, 1] * R[0, 2] + r1 * R[1, 2]
+    c2 = j00 * j11 - j01 * j01 + j00 * j22 - j02 * j02 + j11 * j22 - j12 * j12
+    trace = j00 + j11 + j22                               # >= lambda_max(J)
+    # The SVD sees diag(w I, I) A^T = [[I, 0], [skew(c') / w, I]] [[w 1^T x I], [S']]:
+    # the right factor's row blocks are orthogonal, with singular values w sqrt(n)
+    # and sqrt(eig J); the left one's condition number is at most (1 + |c'| / w)^2.
+    w = FORCE_ROW_WEIGHT
+    low = np.minimum(w * np.sqrt(n), np.sqrt(det / np.where(c2 > 0, c2, np.inf)))
+    high = np.maximum(w * np.sqrt(n), np.sqrt(trace))
+    offset = P.reshape(n, 3, L).mean(axis=0) - com.T
+    spread = (1.0 + np.sqrt(np.sum(offset * offset, axis=0)) / w) ** 2
+    certified = (trace > 0) & (low >= _CERTIFY_MARGIN * RANK_TOLERANCE * high * spread)
+
+    force = mass * gravity.T                              # (3, L) or (3, 1)
+    torque = np.stack([offset[1] * force[2] - offset[2] * force[1],     # m c' x gravity
+                       offset[2] * force[0] - offset[0] * force[2],
+                       offset[0] * force[1] - offset[1] * force[0]])
+    r0, r1, r2 = (np.where(certified, r, 1.0) for r in (r0, r1, r2))
+    X = np.zeros((M, d + 1, L))                           # [E_rest | (R^-T torque; 0)]
+    X[3:, :d] = np.eye(d)[:, :, None]
+    z0 = X[0, d] = torque[0] / r0
+    z1 = X[1, d] = (torque[1] - R[0, 1] * z0) / r1
+    X[2, d] = (torque[2] - R[0, 2] * z0 - R[1, 2] * z1) / r2
+    for k in (2, 1, 0):                                   # Q X = H_0 H_1 H_2 X
+        v = V[k:, k]
+        block = X[k:]
+        block -= v[:, None, :] * (tau[k] * np.einsum("il,ijl->jl", v, block))
+    # Lift through H: f_i = H[0, i] g_0 + sum_j H[j, i] g_j.
+    lifted = (H[1:].T @ X.reshape(n - 1, -1)).reshape(n, 3, d + 1, L)
+    B = np.ascontiguousarray(lifted[:, :, :d]).reshape(3 * n, d, L)
+    f0 = (lifted[:, :, d] - force[None] / n).reshape(3 * n, L)
+    return B, f0, certified

@@ -1,19 +1,26 @@
-"""A small dense linear-program solver for the planner's LPs.
+"""The planner's linear programs, solved fast where that is safe and by HiGHS elsewhere.
 
     minimise w^T x  subject to  G x >= h,   x in R^d (free), d small.
 
-It runs the revised simplex method on the dual, max h^T y s.t. G^T y = w, y >= 0,
-whose bases are sets of d rows of G. A basis is optimal when its vertex x
-(G_B x = h_B) satisfies every row: the dual's reduced costs are the primal slacks
-G x - h. So a basis carried over from a similar problem (the previous step of a
-trajectory) is checked with one d x d solve and usually needs no pivot at all.
+Every answer is certified against its own problem before it is returned:
 
-Phase 1 (artificial columns) finds a first dual-feasible basis when there is no
-warm start, or the warm start is not dual feasible. Dantzig's rule (the lowest
-index among reduced costs equal to rounding, so that two computations of the same
-problem in rotated coordinates pivot alike), switching to Bland's rule after
-degenerate pivots, prevents cycling. When the simplex stalls
-numerically it falls back to HiGHS (scipy.optimize.linprog).
+- a basis (d rows of G) is optimal when its vertex x (G_B x = h_B) satisfies every
+  row and its duals y (G_B^T y = w) are >= 0: then w^T x = y^T h_B <= w^T x' for every
+  feasible x' (weak duality). `check_basis` tests this on a run of problems at once;
+  it is how a trajectory carries the previous step's rows over, and usually no
+  solve is needed at all;
+- from a basis that is dual feasible (y >= 0) but not primal feasible, which is what
+  the previous step's rows are after a small change, a few dual-simplex pivots
+  (`_simplex`, on the dual max h^T y s.t. G^T y = w, y >= 0) reach the optimum; the
+  final basis is certified again;
+- everything else (no dual-feasible start, a stalled or singular pivot, a claim of
+  infeasibility, a basis that fails its certificate) is decided by HiGHS
+  (scipy.optimize.linprog), whose optimum is certified by its own duals.
+
+The hand-written simplex keeps its place for speed: HiGHS through scipy costs about
+1.5 ms a call against 10-40 us for a few pivots, which is the difference between the
+trajectory benchmark's ~100x and ~35x over the SOCP (see the README). It never
+decides infeasibility and never returns an answer that is not certified.
 """
 
 from __future__ import annotations
@@ -27,6 +34,13 @@ OPTIMAL, INFEASIBLE, UNBOUNDED = "optimal", "infeasible", "unbounded"
 
 # Reduced costs within this (relative) of the steepest count as equal in Dantzig's rule.
 _TIE = 1e-9
+# The tolerance (relative to the problem's scale) that HiGHS's answers are certified
+# to: its own primal and dual feasibility tolerances are 1e-7.
+_HIGHS_TOLERANCE = 1e-7
+
+
+class LPError(ArithmeticError):
+    """HiGHS could not decide the LP, or its answer failed its certificate."""
 
 
 @dc.dataclass(frozen=True)
@@ -35,60 +49,101 @@ class LPResult:
     x: np.ndarray | None     # the optimum (d,), when OPTIMAL
     basis: tuple | None      # d row indices of G active at x, with duals y >= 0
     duals: np.ndarray | None  # y_B >= 0 for the basis rows
-    pivots: int
+    pivots: int              # dual-simplex pivots made (0: the start was optimal)
+    solver: str = "basis"    # "basis" (certified start), "simplex" or "highs"
+
+
+def lp_tolerance(w, h, tolerance: float = 1e-9):
+    """The absolute tolerance of an LP's certificate: `tolerance` times its scale,
+    max(1, |h|, |w|) (batched over a last axis when w is (d, L) and h (m, L))."""
+    scale = np.maximum(np.maximum(np.max(np.abs(h), axis=0), np.max(np.abs(w), axis=0)), 1.0)
+    return tolerance * scale
 
 
 def solve_lp(w, G, h, *, basis=None, tolerance: float = 1e-9) -> LPResult:
-    """Solves min w^T x s.t. G x >= h; `basis` (d row indices) warm-starts it."""
-    w = np.asarray(w, dtype=float)
-    G = np.asarray(G, dtype=float)
-    h = np.asarray(h, dtype=float)
-    m, d = G.shape
-    scale = max(1.0, float(np.max(np.abs(h), initial=0.0)), float(np.max(np.abs(w))))
-    tol = tolerance * scale
-    A = G.T  # the dual's equality matrix (d x m)
-    warm = _check_basis(G, w, h, basis, tol)
-    if warm is not None:
-        return warm
-    if basis is not None and _is_dual_feasible(A, w, basis, tol):
-        start = list(basis)
-    else:
-        start = _phase_one(A, w, tol)
-        if start is None:  # w is not a non-negative combination of rows: unbounded
-            return LPResult(UNBOUNDED, None, None, None, 0)
-    return _solve_from(w, G, h, start, tol)
+    """Solves min w^T x s.t. G x >= h; `basis` (d row indices) warm-starts it.
+
+    Returns a certified LPResult; raises LPError if HiGHS cannot decide."""
+    w, G, h = (np.asarray(a, dtype=float) for a in (w, G, h))
+    tol = float(lp_tolerance(w, h, tolerance))
+    if _is_basis(basis, G.shape):
+        start = [int(i) for i in basis]
+        x, y = _vertex(w, G, h, start)
+        if _certificate_holds(G, h, x, y, start, tol):
+            return LPResult(OPTIMAL, x, tuple(start), y, 0)
+        if y is not None and np.all(y >= -tol):  # dual feasible: pivot from it
+            result = _dual_simplex(w, G, h, start, tol)
+            if result is not None:
+                return result
+    return _highs(w, G, h, tol / tolerance * _HIGHS_TOLERANCE)
 
 
-def _solve_from(w, G, h, start, tol) -> LPResult:
-    """The rest of solve_lp from a dual-feasible basis `start` (a list)."""
-    A = G.T
+def _dual_simplex(w, G, h, start, tol) -> LPResult | None:
+    """The certified optimum reached by the simplex on the dual from a dual-feasible
+    basis, or None where HiGHS must decide (stalled, singular, or no optimum)."""
     try:
-        status, final, pivots = _simplex(A, w, -h, start, tol)
+        status, final, pivots = _simplex(G.T, w, -h, start, tol)
     except np.linalg.LinAlgError:
-        status = None
-    if status is None:  # stalled or singular: let HiGHS decide
-        return _highs(w, G, h)
-    if status == UNBOUNDED:  # the dual is unbounded: the primal is infeasible
-        return LPResult(INFEASIBLE, None, None, None, pivots)
-    G_B_inv = _inv(G[final])
-    return LPResult(OPTIMAL, G_B_inv @ h[final], tuple(int(i) for i in final), w @ G_B_inv,
-                    pivots)
-
-
-def _check_basis(G, w, h, basis, tol) -> LPResult | None:
-    """The optimum, if `basis` is already optimal (the usual warm start), else None."""
-    if not _is_basis(basis, G.shape):
         return None
-    rows = list(basis)
+    if status != OPTIMAL:  # the dual looks unbounded (primal infeasible), or stalled
+        return None
+    x, y = _vertex(w, G, h, final)
+    if not _certificate_holds(G, h, x, y, final, tol):
+        return None
+    return LPResult(OPTIMAL, x, tuple(int(i) for i in final), y, pivots, "simplex")
+
+
+def _vertex(w, G, h, rows):
+    """(x, y) of basis `rows`: G_B x = h_B, G_B^T y = w; (None, None) if G_B is singular."""
     try:
         G_B_inv = _inv(G[rows])
     except np.linalg.LinAlgError:
-        return None
-    x = G_B_inv @ h[rows]
-    y = w @ G_B_inv  # G_B^T y = w
-    if np.all(y >= -tol) and np.all(G @ x >= h - tol):
-        return LPResult(OPTIMAL, x, tuple(int(i) for i in rows), y, 0)
-    return None
+        return None, None
+    return G_B_inv @ h[rows], w @ G_B_inv
+
+
+def _certificate_holds(G, h, x, y, rows, tol) -> bool:
+    """The optimality certificate of a basis (the module docstring): x satisfies every
+    row, the basis rows with equality, and y >= 0, to within tol (False for NaN)."""
+    if x is None:
+        return False
+    slack = G @ x - h
+    return bool(np.all(slack >= -tol) and np.all(np.abs(slack[rows]) <= tol)
+                and np.all(y >= -tol))
+
+
+def check_basis(G, h, w, tol, basis, G_by_step=None):
+    """`_certificate_holds` for one LP basis (d row indices) on a run of L problems at once.
+
+    G (m, d, L), h (m, L), w (d, L), tol (L,), step axis last (and optionally the
+    same G as (L, m, d), faster for large d). The basis is optimal where its vertex x
+    (G_B x = h_B) satisfies every row (the basis rows with equality) and its duals y
+    (G_B^T y = w) are >= 0, all to within tol, with every value finite.
+    Returns (good (L,) bool, x (d, L), slack (m, L) = G x - h).
+    Raises LinAlgError if a basis matrix is exactly singular.
+    """
+    rows = np.asarray(basis)
+    if len(rows) == 3:
+        cof, det = _inverse_parts(G[rows])
+        if not np.all(det):
+            raise np.linalg.LinAlgError("Singular matrix")
+        inverse_det = 1.0 / det
+        x = np.einsum("jil,jl->il", cof, h[rows]) * inverse_det
+        y = np.einsum("ijl,jl->il", cof, w) * inverse_det
+    else:
+        G_B = G_by_step[:, rows] if G_by_step is not None else np.moveaxis(G[rows], -1, 0)
+        x = np.linalg.solve(G_B, h[rows].T[:, :, None])[:, :, 0].T
+        y = np.linalg.solve(np.swapaxes(G_B, 1, 2), w.T[:, :, None])[:, :, 0].T
+    if G_by_step is not None:
+        slack = (G_by_step @ x.T[:, :, None])[:, :, 0].T - h
+    elif G.shape[1] <= 8:
+        slack = np.einsum("mdl,dl->ml", G, x) - h
+    else:
+        slack = (np.moveaxis(G, -1, 0) @ x.T[:, :, None])[:, :, 0].T - h
+    # Comparisons with NaN are False, so a non-finite x or y is never good.
+    good = (y >= -tol).all(axis=0) & (slack >= -tol).all(axis=0) & \
+        (np.abs(slack[rows]) <= tol).all(axis=0)
+    return good, x, slack
 
 
 def _is_basis(basis, shape) -> bool:
@@ -98,44 +153,12 @@ def _is_basis(basis, shape) -> bool:
             and all(0 <= int(i) < m for i in basis))
 
 
-def _is_dual_feasible(A, w, basis, tol) -> bool:
-    if not _is_basis(basis, A.T.shape):
-        return False
-    basis = list(basis)
-    try:
-        y = _inv(A[:, basis]) @ w
-    except np.linalg.LinAlgError:
-        return False
-    return bool(np.all(y >= -tol))
-
-
-def _phase_one(A, w, tol):
-    """A dual-feasible basis of columns of A, or None if G^T y = w, y >= 0 has no solution."""
-    d, m = A.shape
-    signs = np.where(w >= 0, 1.0, -1.0)
-    A1 = np.hstack([A, np.diag(signs)])        # artificial columns m .. m+d-1
-    cost = np.concatenate([np.zeros(m), np.ones(d)])
-    status, basis, _ = _simplex(A1, w, cost, list(range(m, m + d)), tol)
-    if status != OPTIMAL:
-        return None
-    y = _inv(A1[:, basis]) @ w
-    if np.sum(y[np.asarray(basis) >= m]) > tol * d:
-        return None
-    # Drive artificial columns (at zero level) out of the basis.
-    for position, column in enumerate(basis):
-        if column < m:
-            continue
-        direction = np.linalg.solve(A1[:, basis], A)  # d x m
-        candidates = [j for j in range(m) if j not in basis and abs(direction[position, j]) > 1e-7]
-        if not candidates:
-            raise np.linalg.LinAlgError("the constraint rows do not span R^d")
-        basis[position] = max(candidates, key=lambda j: abs(direction[position, j]))
-    return basis
-
-
 def _simplex(A, b, c, basis, tol, max_pivots=None):
     """Revised simplex on min c^T y s.t. A y = b, y >= 0 from a feasible basis.
 
+    Dantzig's rule (the lowest index among reduced costs equal to rounding, so that
+    two computations of the same problem in rotated coordinates pivot alike),
+    switching to Bland's rule after degenerate pivots, prevents cycling.
     Returns (status, basis, pivots); status None if it did not finish.
     """
     d, n = A.shape
@@ -198,16 +221,51 @@ def _inv(M) -> np.ndarray:
                      [m02, b * p - a * q, a * f - b * e]]) / det
 
 
-def _highs(w, G, h) -> LPResult:
+def _inverse_parts(A):
+    """(cofactors, det) of stacked 3 x 3 matrices A (3, 3, L): inv = cof^T / det."""
+    i1, i2 = [1, 2, 0], [2, 0, 1]
+    A1, A2 = A[i1], A[i2]
+    cof = A1[:, i1] * A2[:, i2] - A1[:, i2] * A2[:, i1]
+    det = np.einsum("jl,jl->l", A[0], cof[0])
+    return cof, det
+
+
+def _highs(w, G, h, tol) -> LPResult:
+    """HiGHS's answer, its optimum certified by its duals (primal and dual feasibility
+    and the duality gap, to `tol`); LPError if it cannot decide or fails that."""
     result = linprog(w, A_ub=-G, b_ub=-h, bounds=[(None, None)] * len(w), method="highs")
     if result.status == 2:
-        return LPResult(INFEASIBLE, None, None, None, 0)
+        return LPResult(INFEASIBLE, None, None, None, 0, "highs")
     if result.status == 3:
-        return LPResult(UNBOUNDED, None, None, None, 0)
+        return LPResult(UNBOUNDED, None, None, None, 0, "highs")
     if result.status != 0:
-        raise RuntimeError(f"HiGHS failed on the planning LP: {result.message}")
-    x = result.x
-    duals = -result.ineqlin.marginals
-    d = len(w)
-    basis = tuple(int(i) for i in np.argsort(-duals)[:d])
-    return LPResult(OPTIMAL, x, basis, duals[list(basis)], 0)
+        raise LPError(f"HiGHS could not solve the LP: {result.message}")
+    x, y = result.x, -result.ineqlin.marginals
+    slack = G @ x - h
+    gap = abs(w @ x - h @ y)
+    if not (np.all(slack >= -tol) and np.all(y >= -tol)
+            and np.max(np.abs(G.T @ y - w)) <= tol and gap <= tol * max(1.0, abs(w @ x))):
+        raise LPError(f"HiGHS's optimum fails its certificate (worst slack {slack.min():.3g}, "
+                      f"duality gap {gap:.3g})")
+    tight = np.flatnonzero(np.abs(slack) <= tol)
+    rows = complete_basis(G, [], tight[np.argsort(-y[tight], kind="stable")])
+    x_B, y_B = _vertex(w, G, h, rows) if rows is not None else (None, None)
+    if not _certificate_holds(G, h, x_B, y_B, rows, tol):  # not at a vertex
+        return LPResult(OPTIMAL, x, None, None, 0, "highs")
+    return LPResult(OPTIMAL, x_B, tuple(rows), y_B, 0, "highs")
+
+
+def complete_basis(G, rows, candidates) -> list | None:
+    """`rows` of G (independent) completed to a basis, d independent rows, by the first
+    of `candidates` that add to their span; None if they do not reach d."""
+    d = G.shape[1]
+    rows = [int(r) for r in rows]
+    Q = np.linalg.qr(G[rows].T)[0] if rows else np.zeros((d, 0))
+    for r in candidates:
+        if len(rows) == d:
+            break
+        residual = G[r] - Q @ (Q.T @ G[r])
+        if np.linalg.norm(residual) > 1e-6 * np.linalg.norm(G[r]):
+            rows.append(int(r))
+            Q = np.column_stack([Q, residual / np.linalg.norm(residual)])
+    return rows if len(rows) == d else None

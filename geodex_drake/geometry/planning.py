@@ -1,13 +1,8 @@
-"""Robust force planning (paper Problems 3 and 4).
+"""Robust force planning (paper Problems 3 and 4): one solve path for a contact
+configuration and for a trajectory of them (a configuration is a trajectory of one
+step).
 
-The planner chooses the centre c (FE-coordinates) of the trusted-measurement
-ellipsoid so that every force in it satisfies the friction pyramids and the
-normal-force bounds. Row by row (eq. 13 with the flat ellipsoid S),
-
-    C_fe[r] c - sqrt(C_fe[r]^T S C_fe[r]) >= d_fe[r],
-
-which is linear in c. The planned forces are f = B c + f0. Objectives:
-
+Objectives:
 - "min_normal_force" (default): minimise the total normal force sum_i n_i . f_i
   over all contacts (an LP). Problem 3's "min 0" leaves the centre arbitrary; this
   is the usual reading, and Problem 4's cost as a linear objective.
@@ -17,243 +12,42 @@ which is linear in c. The planned forces are f = B c + f0. Objectives:
 - "min_norm": minimise ||f|| (Problem 4 read as min ||B c + f0||), a least-distance
   QP solved exactly by non-negative least squares (Lawson and Hanson).
 
-Infeasible problems raise PlanningError, naming the constraint families that bind
-and the best worst-case margin any plan reaches.
+Along a trajectory each step starts its LP from the previous step's optimal rows:
+row r means the same constraint (same contact, family and pyramid edge) at every
+step of contacts that keep their number and kinds, so the previous optimum's rows
+usually are the next one's. For the default objective nothing loops over the steps
+in Python except where those rows change:
+
+- every step's problem is built at once (`problems.RobustProblems`);
+- the rows carried over are certified on a whole run of steps at once
+  (`lp.check_basis`: d x d solves, feasibility and dual signs);
+- only the first step where they fail is solved (`lp.solve_lp`, warm-started from
+  them; certified, HiGHS where the simplex cannot be trusted), and so is the step
+  after it; once a step keeps its rows, the checks resume in batches;
+- every plan is checked in equilibrium against the contacts themselves
+  (`ContactSet.net_wrench`), independently of the FE-plane it was planned on;
+- infeasible steps raise (or report) a PlanningError naming the binding constraint
+  families and the best reachable margin (by HiGHS).
 """
 
 from __future__ import annotations
 
-import dataclasses as dc
+from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import nnls
 
-from geodex_drake.geometry.constraints import (FAMILIES, ConstraintSet, constraint_rows,
-                                               rows_in_fe_coordinates)
-from geodex_drake.geometry.contacts import ContactSet, ContactTrajectory
-from geodex_drake.geometry.ellipsoid import TrustEllipsoid, confidence_scale, finger_projection
-from geodex_drake.geometry.fe_plane import FEPlane, fe_planes
-from geodex_drake.geometry.lp import INFEASIBLE, OPTIMAL, UNBOUNDED, solve_lp
+from geodex_drake.geometry.contacts import ContactSet, ContactTrajectory, same_contacts
+from geodex_drake.geometry.lp import OPTIMAL, LPError, check_basis, solve_lp
+from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblems
 
-OBJECTIVES = ("min_normal_force", "max_margin", "min_norm")
-
-
-class PlanningError(RuntimeError):
-    """No plan keeps the whole trust ellipsoid inside the constraints.
-
-    Attributes:
-        binding: the constraint families that bind, e.g. ("friction", "min_force").
-        best_margin: the largest worst-case margin any plan reaches [N] (< 0), or
-            None when the solver that failed does not say (the SOCP).
-        description: the binding rows, by family and contact.
-    """
-
-    def __init__(self, message, *, binding=(), best_margin=None, description=""):
-        super().__init__(message)
-        self.binding = tuple(binding)
-        self.best_margin = best_margin
-        self.description = description
-
-
-@dc.dataclass(frozen=True, eq=False)
-class Plan:
-    """A robust force plan.
-
-    Attributes:
-        forces: (n, 3) planned forces on the object [N], in the contacts' frame.
-        center: (d,) the ellipsoid centre in this plan's FE-coordinates.
-        margins: (m,) each constraint row's worst-case margin over the ellipsoid [N].
-        constraints, plane, ellipsoid: the problem the plan solves.
-        objective: the objective's name.
-        normals: (n, 3) the contact normals.
-        active_rows: the rows that define the optimum (the LP basis), which
-            warm-start a similar problem.
-    """
-
-    forces: np.ndarray
-    center: np.ndarray
-    margins: np.ndarray
-    constraints: ConstraintSet
-    plane: FEPlane
-    ellipsoid: TrustEllipsoid
-    objective: str
-    normals: np.ndarray
-    active_rows: tuple = ()
-
-    @property
-    def min_margin(self) -> float:
-        return float(np.min(self.margins))
-
-    def margin_by_family(self) -> dict[str, float]:
-        """The smallest worst-case margin of each constraint family present [N]."""
-        return {name: float(np.min(self.margins[self.constraints.family == i]))
-                for i, name in enumerate(FAMILIES) if np.any(self.constraints.family == i)}
-
-    @property
-    def normal_forces(self) -> np.ndarray:
-        """(n,) the planned normal components n_i . f_i [N]."""
-        return np.einsum("ik,ik->i", self.forces, self.normals)
-
-    @property
-    def total_normal_force(self) -> float:
-        return float(np.sum(self.normal_forces))
-
-
-@dc.dataclass(frozen=True, eq=False)
-class RobustProblem:
-    """The robust planning LP for one contact configuration: C_fe c >= h, where
-    h = d_fe + the ellipsoid's reach against each row, and the cost
-    `cost` . c (+ a constant) is the total normal force."""
-
-    plane: FEPlane
-    constraints: ConstraintSet
-    ellipsoid: TrustEllipsoid
-    C_fe: np.ndarray        # (m, d)
-    h: np.ndarray           # (m,) [N]
-    row_norms: np.ndarray   # (m,) ||u_r||, to express slacks as margins in N
-    normals: np.ndarray     # (n, 3)
-    cost: np.ndarray        # (d,)
-
-    @classmethod
-    def build(cls, contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12,
-              max_force: float | None = None, confidence: float | None = None):
-        """The problem of one ContactSet; raises DegenerateContactsError if its
-        contacts cannot balance the weight."""
-        problem = build_problems(contacts, min_force=min_force, edges=edges,
-                                 max_force=max_force, confidence=confidence)[0]
-        if isinstance(problem, Exception):
-            raise problem
-        return problem
-
-    def margins(self, center) -> np.ndarray:
-        """Worst-case margin of every row at this centre [N]."""
-        return (self.C_fe @ center - self.h) / self.row_norms
-
-    def best_margin(self):
-        """max t s.t. C_fe c - t ||u|| >= h: (t, c, the rows binding at the optimum)."""
-        d = self.plane.dimension
-        G = np.hstack([self.C_fe, -self.row_norms[:, None]])
-        w = np.zeros(d + 1)
-        w[-1] = -1.0
-        result = solve_lp(w, G, self.h)
-        if result.status != OPTIMAL:
-            return result.status, None, None, ()
-        binding = tuple(r for r, y in zip(result.basis, result.duals) if y > 1e-9)
-        return OPTIMAL, float(result.x[-1]), result.x[:-1], binding
-
-    def infeasible(self) -> PlanningError:
-        status, margin, _, binding = self.best_margin()
-        if status != OPTIMAL:
-            raise RuntimeError(f"the best-margin LP of an infeasible plan ended {status}")
-        families = tuple(dict.fromkeys(FAMILIES[self.constraints.family[r]] for r in binding))
-        description = self.constraints.describe_rows(binding)
-        return PlanningError(
-            f"no force plan keeps the whole trust ellipsoid (scale {self.ellipsoid.scale:.3g} "
-            f"sigma) inside the constraints: the best reachable worst-case margin is "
-            f"{margin:.4g} N, bound by {description}",
-            binding=families, best_margin=margin, description=description)
-
-    def default_start(self):
-        """The LP's start without a warm start: the fingers' minimum-force rows, when
-        every contact is a finger and they are d rows (3 fingers). The cost, the total
-        normal force, is their sum, so they are a dual-feasible basis (duals 1) and the
-        simplex needs no phase one; unlike phase one, which starts from the
-        coordinate axes, that does not depend on the FE-plane's basis. Else None."""
-        return default_start(self.constraints.family, self.constraints.num_contacts,
-                             self.plane.dimension)
-
-    def solve(self, objective: str = "min_normal_force", *, warm_start=None) -> Plan:
-        if objective == "min_normal_force":
-            start = warm_start if warm_start is not None else self.default_start()
-            result = solve_lp(self.cost, self.C_fe, self.h, basis=start)
-            if result.status == INFEASIBLE:
-                raise self.infeasible()
-            if result.status == UNBOUNDED:  # cannot happen: normal forces are >= 0
-                raise RuntimeError("the minimum-normal-force LP is unbounded")
-            return self._plan(result.x, objective, result.basis)
-        if objective == "max_margin":
-            if not np.any(self.constraints.family == FAMILIES.index("max_force")):
-                raise ValueError("objective 'max_margin' needs max_force: without an upper "
-                                 "bound, squeezing harder grows every margin without limit")
-            status, margin, center, binding = self.best_margin()
-            if status == UNBOUNDED:
-                raise ValueError("objective 'max_margin' is unbounded for these contacts")
-            if margin < 0:
-                raise self.infeasible()
-            return self._plan(center, objective, binding)
-        if objective == "min_norm":
-            return self._plan(self._least_distance(), objective)
-        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
-
-    def _least_distance(self) -> np.ndarray:
-        """argmin ||c|| s.t. C_fe c >= h, by NNLS (Lawson and Hanson, ch. 23)."""
-        d = self.plane.dimension
-        scale = max(1.0, float(np.max(np.abs(self.h))))
-        E = np.vstack([self.C_fe.T, self.h / scale])
-        target = np.zeros(d + 1)
-        target[-1] = 1.0
-        u, _ = nnls(E, target, maxiter=50 * E.shape[1])
-        residual = E @ u - target
-        if abs(residual[-1]) < 1e-10:
-            raise self.infeasible()
-        return -residual[:d] / residual[-1] * scale
-
-    def _plan(self, center, objective, active_rows=()) -> Plan:
-        return Plan(forces=self.plane.lift(center).reshape(-1, 3), center=center,
-                    margins=self.margins(center), constraints=self.constraints,
-                    plane=self.plane, ellipsoid=self.ellipsoid, objective=objective,
-                    normals=self.normals, active_rows=tuple(active_rows))
-
-
-def default_start(family, num_contacts, dimension):
-    """See RobustProblem.default_start: family (m,) of the rows."""
-    rows = np.flatnonzero(family == FAMILIES.index("min_force"))
-    if len(rows) == num_contacts == dimension:
-        return tuple(int(r) for r in rows)
-    return None
-
-
-def build_problems(contacts: ContactSet | ContactTrajectory, *, min_force: float = 0.5,
-                   edges: int = 12, max_force: float | None = None,
-                   confidence: float | None = None) -> list:
-    """The robust problems of a ContactSet (a list of one) or of every step of a
-    ContactTrajectory, built in one vectorised pass (one batched SVD, one einsum
-    per matrix). A step whose contacts cannot balance the weight gets a
-    DegenerateContactsError in its place."""
-    batched = isinstance(contacts, ContactTrajectory)
-    A_T = contacts.equilibrium_matrix()
-    normals = contacts.normals if batched else contacts.normals[None]
-    A_T = A_T if batched else A_T[None]
-    steps = len(A_T)
-    g = np.broadcast_to(contacts.gravity_wrench, (steps, 6))
-    directions, contact, bounds, family = constraint_rows(
-        contacts, min_force=min_force, edges=edges, max_force=max_force)
-    directions = directions if batched else directions[None]
-    row_norms = np.linalg.norm(directions, axis=-1)
-    fingers = contacts.finger_indices
-    sigma = contacts.sigma[fingers]
-    scale = confidence_scale(confidence, len(fingers))
-    n = contacts.num_contacts
-
-    planes = fe_planes(A_T, g, torque_tolerance=contacts.torque_tolerance)
-    problems = list(planes)  # errors stay in place
-    good = [t for t, plane in enumerate(planes) if isinstance(plane, FEPlane)]
-    for dimension in sorted({planes[t].dimension for t in good}):
-        group = [t for t in good if planes[t].dimension == dimension]
-        B = np.stack([planes[t].B for t in group])
-        f0 = np.stack([planes[t].f0 for t in group])
-        C_fe, d_fe = rows_in_fe_coordinates(directions[group], contact, bounds, B, f0)
-        E = finger_projection(normals[group], fingers, B)
-        h = d_fe + np.linalg.norm((C_fe @ E) * (scale * sigma), axis=-1)
-        cost = np.einsum("tkd,tk->td", B, normals[group].reshape(len(group), 3 * n))
-        for k, t in enumerate(group):
-            problems[t] = RobustProblem(
-                plane=planes[t],
-                constraints=ConstraintSet(directions[t], contact, bounds, family, n),
-                ellipsoid=TrustEllipsoid(E=E[k], sigma=sigma, scale=scale),
-                C_fe=C_fe[k], h=h[k], row_norms=row_norms[t], normals=normals[t],
-                cost=cost[k])
-    return problems
+# After a carried-over basis fails, the next batched check covers 4 times the run it
+# just accepted, and at least _MIN_WINDOW steps (fewer for large FE-planes, whose
+# batched d x d solves cost more than one step's check); a run that passes doubles it.
+_MIN_WINDOW = 256
+# A plan is in equilibrium when the net force (and the net torque beyond the
+# contacts' torque_tolerance) is at most this fraction of the weight (at least 1 N),
+# plus the rounding of summing its forces.
+EQUILIBRIUM_TOLERANCE = 1e-9
 
 
 def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12,
@@ -273,9 +67,299 @@ def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12
             same kind of contact set) to start the LP from.
     Raises:
         PlanningError: no plan is robust to the trusted measurement errors.
+        DegenerateContactsError: the contacts cannot balance the weight.
     """
+    if not isinstance(contacts, ContactSet):
+        raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
+    trajectory = ContactTrajectory.from_contact_sets([contacts])
+    return _plan_run(trajectory, _options(min_force, edges, max_force, confidence), objective,
+                     "raise", warm_start=warm_start)[0]
+
+
+def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_force: float = 0.5,
+                    edges: int = 12, objective: str = "min_normal_force",
+                    confidence: float | None = None, max_force: float | None = None,
+                    errors: str = "raise") -> list[Plan | Exception]:
+    """Robust plans for a sequence of contact configurations.
+
+    Args:
+        steps: a ContactTrajectory, or ContactSets (consecutive sets that share
+            their contacts, `contacts.same_contacts`, are batched).
+        errors: "raise" to raise the first failing step's PlanningError or
+            DegenerateContactsError (its `step` attribute says which step), or
+            "return" to put the error in that step's place and go on.
+        Other arguments: as for `plan_forces`, the same at every step.
+    Returns a list with one Plan (or error) per step; for the default objective
+    it is `list(plan_trajectory_arrays(...))`.
+    """
+    _check_options(objective, errors)
+    options = _options(min_force, edges, max_force, confidence)
+    plans = []
+    for trajectory in _trajectories(steps):
+        plans.extend(_plan_run(trajectory, options, objective, errors, offset=len(plans)))
+    return plans
+
+
+def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
+                           min_force: float = 0.5, edges: int = 12,
+                           confidence: float | None = None, max_force: float | None = None,
+                           errors: str = "raise") -> "TrajectoryPlan":
+    """Minimum-normal-force robust plans for a trajectory, as a `TrajectoryPlan`:
+    the plans of `plan_trajectory` as stacked arrays, a step's Plan made on demand.
+
+    Args:
+        steps: a ContactTrajectory, or ContactSets that share their contacts (else
+            ValueError).
+        errors, other arguments: as for `plan_trajectory`.
+    """
+    _check_options("min_normal_force", errors)
+    if not isinstance(steps, ContactTrajectory):
+        steps = ContactTrajectory.from_contact_sets(_contact_sets(steps))
+    return _plan_arrays(RobustProblems(steps, **_options(min_force, edges, max_force, confidence)),
+                        errors)
+
+
+class TrajectoryPlan(Sequence):
+    """The robust plans of every step of a trajectory, as stacked arrays.
+
+    Indexing gives step k's `Plan` (built on demand) or, for a step that has no
+    plan, its error (PlanningError or DegenerateContactsError, with `step` set); a
+    slice gives a list. Iterating gives what `plan_trajectory` returns.
+
+    Attributes:
+        ok: (T,) True where the step has a plan.
+        forces: (T, n, 3) planned forces [N]; zero where not ok.
+        margins: (T, m) each row's worst-case margin [N]; zero where not ok.
+        active_rows: (T, d) the LP basis rows of each step; -1 where not ok (and
+            beyond a step's own dimension when the steps' FE-planes differ in it).
+        errors: {step: error} for the steps that are not ok.
+        objective: the objective's name.
+    """
+
+    def __init__(self, problems: RobustProblems, ok, forces, margins, centers, bases, errors):
+        self._problems = problems
+        self._centers = centers   # per group (d, L)
+        self._bases = bases       # per group (L, d)
+        self.ok, self.forces, self.margins = ok, forces, margins
+        self.errors = errors
+        self.objective = "min_normal_force"
+        d_max = max((g.dimension for g in problems.groups), default=0)
+        self.active_rows = np.full((problems.num_steps, d_max), -1)
+        for group, basis in zip(problems.groups, bases):
+            self.active_rows[group.steps, :group.dimension] = basis
+        self.active_rows[~ok] = -1
+        for array in (self.ok, self.forces, self.margins, self.active_rows):
+            array.setflags(write=False)
+
+    def __len__(self):
+        return self._problems.num_steps
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        k = int(k)
+        if k < 0:
+            k += len(self)
+        if not 0 <= k < len(self):
+            raise IndexError(f"step {k} out of range for {len(self)} steps")
+        if not self.ok[k]:
+            return self.errors[k]
+        p = self._problems
+        g, position = p.where[k], p.position[k]
+        return Plan(forces=self.forces[k].copy(), center=self._centers[g][:, position].copy(),
+                    margins=self.margins[k].copy(), constraints=p.constraints(k),
+                    plane=p.plane(k), ellipsoid=p.ellipsoid(k), objective=self.objective,
+                    normals=p.normals[k],
+                    active_rows=tuple(int(i) for i in self._bases[g][position] if i >= 0))
+
+    @property
+    def normal_forces(self) -> np.ndarray:
+        """(T, n) the planned normal components n_i . f_i [N]; zero where not ok."""
+        return np.einsum("tik,tik->ti", self.forces, self._problems.normals)
+
+    @property
+    def total_normal_force(self) -> np.ndarray:
+        """(T,) the total planned normal force [N]; zero where not ok."""
+        return self.normal_forces.sum(axis=1)
+
+    @property
+    def min_margin(self) -> np.ndarray:
+        """(T,) the smallest worst-case margin of each plan [N]; zero where not ok."""
+        return self.margins.min(axis=1)
+
+    def __repr__(self):
+        return (f"TrajectoryPlan(num_steps={len(self)}, ok={int(self.ok.sum())}, "
+                f"objective={self.objective!r})")
+
+
+def _options(min_force, edges, max_force, confidence) -> dict:
+    return dict(min_force=min_force, edges=edges, max_force=max_force, confidence=confidence)
+
+
+def _check_options(objective, errors):
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
-    problem = RobustProblem.build(contacts, min_force=min_force, edges=edges,
-                                  max_force=max_force, confidence=confidence)
-    return problem.solve(objective, warm_start=warm_start)
+
+
+def _plan_run(trajectory, options, objective, errors, *, offset=0, warm_start=None) -> list:
+    """The plans of one ContactTrajectory, as a list; errors carry their step + offset."""
+    _check_options(objective, errors)
+    problems = RobustProblems(trajectory, **options)
+    if objective == "min_normal_force":
+        return list(_plan_arrays(problems, errors, offset=offset, warm_start=warm_start))
+    plans = []
+    for t in range(problems.num_steps):
+        try:
+            plan = problems.problem(t).solve(objective, warm_start=warm_start)
+            if not _in_equilibrium(trajectory.step(t), plan.forces[None])[0]:
+                raise _equilibrium_error(trajectory.step(t), plan.forces)
+        except (PlanningError, ValueError) as error:  # DegenerateContactsError is one
+            _at_step(error, offset + t)
+            if errors == "raise":
+                raise error from None
+            plans.append(error)
+            continue
+        warm_start = plan.active_rows or None
+        plans.append(plan)
+    return plans
+
+
+def _at_step(error, step):
+    error.step = step
+    return error
+
+
+def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None) -> TrajectoryPlan:
+    """The minimum-normal-force plans of every step of `problems` (the module docstring)."""
+    T, n = problems.num_steps, problems.num_contacts
+    m = len(problems.row_norms)
+    groups = problems.groups
+    centers = [np.zeros((g.dimension, len(g.steps))) for g in groups]
+    bases = [np.full((len(g.steps), g.dimension), -1) for g in groups]
+    slacks = [np.zeros((m, len(g.steps))) for g in groups]
+    ok = np.zeros(T, dtype=bool)
+    found = {t: error for t, error in problems.errors.items()}
+    where, position = problems.where, problems.position
+    if len(groups) == 1 and not found:
+        run_end = np.full(T, T)
+    else:  # run_end[t]: the end of the run of consecutive steps in t's group
+        ends = np.append(np.flatnonzero(np.diff(where) != 0) + 1, T)
+        run_end = np.repeat(ends, np.diff(ends, prepend=0))
+
+    # After a solve changed the basis, the next step is solved alone too (a warm
+    # start that holds costs one d x d check there); once a step keeps its basis, the
+    # following ones are checked in batches.
+    t, basis, window, probe = 0, warm_start, T, True
+    while t < T:
+        g = where[t]
+        if g < 0:
+            t += 1
+            continue
+        group, k = groups[g], position[t]
+        if not probe and basis is not None and len(basis) == group.dimension:
+            stop = min(int(run_end[t]), t + window)
+            accepted = _check_run(group, k, k + stop - t, basis, centers[g], slacks[g])
+            bases[g][k:k + accepted] = basis
+            ok[t:t + accepted] = True
+            if t + accepted == stop:
+                t, window = stop, 2 * window
+                continue
+            t += accepted
+            k += accepted
+            window = max(_MIN_WINDOW if group.dimension <= 8 else 16, 4 * accepted)
+        cost, C_fe, h = problems.lp(t)
+        start = basis if basis is not None and len(basis) == group.dimension \
+            else problems.default_start(t)
+        try:
+            result = solve_lp(cost, C_fe, h, basis=start)
+        except LPError:
+            result = None
+        if result is None or result.status != OPTIMAL:
+            found[t] = problems.problem(t).infeasible()
+            probe = True
+        else:
+            probe = result.basis is None or result.basis != basis
+            basis = result.basis
+            centers[g][:, k] = result.x
+            if basis is not None:
+                bases[g][k] = basis
+            slacks[g][:, k] = C_fe @ result.x - h
+            ok[t] = True
+        t += 1
+
+    forces = np.zeros((3 * n, T))
+    margins = np.zeros((m, T))
+    for group, center, slack in zip(groups, centers, slacks):
+        forces[:, group.steps] = group.lift(center)
+        margins[:, group.steps] = slack / problems.row_norms[:, None]
+    forces = forces.T.reshape(T, n, 3)
+    margins = np.ascontiguousarray(margins.T)
+    trajectory = problems.trajectory
+    for t in np.flatnonzero(ok & ~_in_equilibrium(trajectory, forces)):
+        found[int(t)] = _equilibrium_error(trajectory.step(t), forces[t])
+    ok[list(found)] = False
+    forces[~ok] = 0.0
+    margins[~ok] = 0.0
+    for t, error in found.items():
+        _at_step(error, offset + t)
+    if errors == "raise" and found:
+        raise found[min(found)]
+    return TrajectoryPlan(problems, ok, forces, margins, centers, bases, found)
+
+
+def _check_run(group, k0, k1, basis, centers, slacks) -> int:
+    """Certifies `basis` on the group's problems k0..k1-1; stores the centres and
+    slacks of the leading run where it is optimal and returns that run's length."""
+    try:
+        by_step = group.C_fe_by_step()[k0:k1] if group.dimension > 8 else None
+        good, x, slack = check_basis(group.C_fe[:, :, k0:k1], group.h[:, k0:k1],
+                                     group.cost[:, k0:k1], group.tol[k0:k1], basis, by_step)
+    except np.linalg.LinAlgError:  # an exactly singular basis matrix: solve there
+        return 0
+    accepted = int(np.argmin(good)) if not good.all() else k1 - k0
+    centers[:, k0:k0 + accepted] = x[:, :accepted]
+    slacks[:, k0:k0 + accepted] = slack[:, :accepted]
+    return accepted
+
+
+def _in_equilibrium(contacts, forces) -> np.ndarray:
+    """(K,) True where the forces (K, n, 3) balance the weight on the contacts
+    themselves (a ContactTrajectory of K steps, or a ContactSet and K = 1) to
+    EQUILIBRIUM_TOLERANCE, independently of the FE-plane they were planned on."""
+    wrench = contacts.net_wrench(forces)
+    weight = contacts.mass * np.linalg.norm(np.atleast_2d(contacts.gravity), axis=-1)
+    tolerance = EQUILIBRIUM_TOLERANCE * np.maximum(weight, 1.0) \
+        + 1e-14 * np.abs(forces).sum(axis=(1, 2))
+    return ((np.linalg.norm(wrench[:, :3], axis=1) <= tolerance)
+            & (np.linalg.norm(wrench[:, 3:], axis=1) <= tolerance + contacts.torque_tolerance))
+
+
+def _equilibrium_error(contacts, forces) -> PlanningError:
+    wrench = contacts.net_wrench(forces)
+    return PlanningError(
+        f"the plan fails its equilibrium check (net force {np.linalg.norm(wrench[:3]):.3g} N, "
+        f"net torque {np.linalg.norm(wrench[3:]):.3g} N*m): the contacts are numerically "
+        f"degenerate")
+
+
+def _contact_sets(steps) -> list:
+    steps = list(steps)
+    for k, step in enumerate(steps):
+        if not isinstance(step, ContactSet):
+            raise ValueError(f"steps[{k}] must be a ContactSet, got {step!r}")
+    return steps
+
+
+def _trajectories(steps):
+    """Splits a sequence of ContactSets into runs that can be batched."""
+    if isinstance(steps, ContactTrajectory):
+        yield steps
+        return
+    steps = _contact_sets(steps)
+    start = 0
+    for k in range(1, len(steps) + 1):
+        if k == len(steps) or not same_contacts(steps[k], steps[start]):
+            yield ContactTrajectory.from_contact_sets(steps[start:k])
+            start = k
