@@ -291,3 +291,33 @@ def test_extrinsic_contacts_and_planner_options(options):
     expected = per_step(trajectory, **options)
     assert_same(list(plan_trajectory_arrays(trajectory, errors="return", **options)), expected)
     assert_same(plan_trajectory(trajectory, errors="return", **options), expected)
+
+
+def test_every_contact_set_field_survives_every_conversion():
+    """ContactSet -> ContactTrajectory -> step, the planner's own conversion, and the
+    batching of a list of sets keep every field (torque_tolerance included)."""
+    positions, normals = moving_grasp_arrays(2)
+    contacts = ContactSet(positions=positions[0], normals=normals[0], friction=[0.7, 0.8, 0.9],
+                          is_finger=[True, True, True], sigma=[0.3, 0.4, 0.5], mass=0.25,
+                          com=[0.001, -0.002, 0.003], gravity=[0.1, -0.2, -9.7],
+                          torque_tolerance=0.005)
+    fields = [name for cls in ContactSet.__mro__ for name in getattr(cls, "__slots__", ())]
+    assert "torque_tolerance" in fields and len(fields) == 9
+    trajectory = ContactTrajectory.from_contact_sets([contacts, contacts])
+    for again in (trajectory.step(0), trajectory.step(1)):
+        for name in fields:
+            np.testing.assert_array_equal(getattr(again, name), getattr(contacts, name), name)
+    assert trajectory.torque_tolerance == 0.005
+    other = ContactSet(positions=positions[0], normals=normals[0], friction=[0.7, 0.8, 0.9],
+                       sigma=[0.3, 0.4, 0.5], mass=0.25, torque_tolerance=0.0)
+    with pytest.raises(ValueError, match="torque_tolerance"):
+        ContactTrajectory.from_contact_sets([contacts, other])
+    with pytest.raises(ValueError, match="at least one"):
+        ContactTrajectory.from_contact_sets([])
+    # A list of sets that differ only in torque_tolerance is planned as two runs, each
+    # with its own tolerance.
+    plans = plan_trajectory([contacts, other], errors="return")
+    assert len(plans) == 2
+    alone = [plan_forces(contacts), plan_forces(other)]
+    for plan, want in zip(plans, alone):
+        np.testing.assert_allclose(plan.forces, want.forces, atol=1e-12)

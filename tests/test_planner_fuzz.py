@@ -217,3 +217,30 @@ def test_fuzz_short():
 def test_fuzz_100k():
     summary = run_fuzz(100_000, seed=7)
     assert summary["planned"] > 25_000 and summary["infeasible"] > 5_000, summary
+
+
+# Seeded 3-finger cylinder grasps (horizontal normals, tilted gravity) on which the
+# hand-written simplex once returned "plans" of 1e10-1e12 N out of equilibrium, or
+# raised RuntimeError; HiGHS proves each infeasible. Seed -> HiGHS's best margin [N].
+REGRESSIONS = {395: -0.6223, 403: -0.6631, 591: -0.4816, 1191: -0.8198, 2178: -0.4886}
+
+
+@pytest.mark.parametrize("seed", sorted(REGRESSIONS))
+def test_infeasible_cylinder_grasps_raise_with_highs_best_margin(seed):
+    from geodex_drake.geometry.examples import random_grasp
+
+    rng = np.random.default_rng(seed)
+    contacts = random_grasp(rng, num_fingers=3, shape="cylinder", friction=rng.uniform(0.1, 1.5),
+                            sigma=rng.uniform(0.01, 3), com_offset=rng.uniform(0, 1),
+                            gravity_tilt=rng.uniform(0, np.pi))
+    options = dict(min_force=rng.uniform(0, 3), edges=12, max_force=None, confidence=None)
+    assert Reference(contacts, **options).highs()[0] == 2
+    with pytest.raises(PlanningError) as raised:
+        plan_forces(contacts, **options)
+    assert raised.value.best_margin == pytest.approx(REGRESSIONS[seed], abs=1e-4)
+    assert raised.value.binding
+    trajectory = ContactTrajectory.from_contact_sets([contacts] * 3)
+    result = plan_trajectory_arrays(trajectory, errors="return", **options)
+    assert not result.ok.any()
+    assert [e.best_margin for e in result.errors.values()] == pytest.approx(
+        [REGRESSIONS[seed]] * 3, abs=1e-4)

@@ -77,7 +77,10 @@ class RowLayout:
 
     def directions(self, frames) -> np.ndarray:
         """u_r = K[r] F_c for frames (..., n, 3, 3): (..., m, 3)."""
-        return np.einsum("mk,...mkj->...mj", self.K, frames[..., self.contact, :, :])
+        F = frames[..., self.contact, :, :]
+        K = self.K
+        return K[:, 0, None] * F[..., 0, :] + K[:, 1, None] * F[..., 1, :] \
+            + K[:, 2, None] * F[..., 2, :]
 
 
 def check_planner_arguments(min_force, edges, max_force) -> None:

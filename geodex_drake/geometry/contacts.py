@@ -152,9 +152,13 @@ class _Contacts:
         """A^T f + g (6,), or (T, 6): the net force and the net torque about the COM
         on the object of contact forces (n, 3) or (T, n, 3) and gravity [N, N*m]."""
         forces = np.asarray(forces, dtype=float)
-        arms = self.positions - np.asarray(self.com)[..., None, :]
-        force = forces.sum(axis=-2) + self.mass * self.gravity
-        return np.concatenate([force, np.cross(arms, forces).sum(axis=-2)], axis=-1)
+        a = self.positions - np.asarray(self.com)[..., None, :]
+        f = forces
+        torque = np.stack([a[..., 1] * f[..., 2] - a[..., 2] * f[..., 1],
+                           a[..., 2] * f[..., 0] - a[..., 0] * f[..., 2],
+                           a[..., 0] * f[..., 1] - a[..., 1] * f[..., 0]], axis=-1)
+        force = f.sum(axis=-2) + self.mass * self.gravity
+        return np.concatenate([force, torque.sum(axis=-2)], axis=-1)
 
     def measurement_matrix(self) -> np.ndarray:
         """N (3n x n, or T x 3n x n): column j is Extend(n_j), the unit normal of

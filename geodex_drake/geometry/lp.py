@@ -256,10 +256,12 @@ def _highs(w, G, h, tol) -> LPResult:
 
 
 def complete_basis(G, rows, candidates) -> list | None:
-    """`rows` of G (independent) completed to a basis, d independent rows, by the first
-    of `candidates` that add to their span; None if they do not reach d."""
+    """`rows` of G (assumed independent) completed to a basis, d independent rows, by
+    the first of `candidates` that add to their span; None if they do not reach d."""
     d = G.shape[1]
     rows = [int(r) for r in rows]
+    if len(rows) == d:
+        return rows
     Q = np.linalg.qr(G[rows].T)[0] if rows else np.zeros((d, 0))
     for r in candidates:
         if len(rows) == d:

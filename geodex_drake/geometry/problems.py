@@ -136,6 +136,7 @@ class RobustProblems:
                  max_force: float | None = None, confidence: float | None = None,
                  tolerance: float = 1e-9):
         self.trajectory = trajectory
+        self._directions = None
         layout = self.layout = RowLayout.build(trajectory, min_force=min_force, edges=edges,
                                                max_force=max_force)
         T, n = trajectory.num_steps, trajectory.num_contacts
@@ -208,8 +209,10 @@ class RobustProblems:
 
     def constraints(self, step) -> ConstraintSet:
         layout = self.layout
-        return ConstraintSet(layout.directions(contact_frames(self.normals[step])),
-                             layout.contact, layout.bounds, layout.family, self.num_contacts)
+        if self._directions is None:  # every step's rows (T, m, 3), made on first use
+            self._directions = layout.directions(contact_frames(self.normals))
+        return ConstraintSet(self._directions[step], layout.contact, layout.bounds,
+                             layout.family, self.num_contacts)
 
     def ellipsoid(self, step) -> TrustEllipsoid:
         group = self.groups[self.where[step]]
