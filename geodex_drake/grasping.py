@@ -9,46 +9,10 @@ from pydrake.solvers import Solve
 from geodex_drake.models.taxels import FINGERTIP_FRAMES, TIP_RADIUS
 
 
-def SolvePinch(plant, plant_context, *, width: float, fingers=("thumb", "index"),
-               nominal=None, max_misalignment: float = np.radians(5.0),
-               hand_model_instance=None) -> np.ndarray:
-    """Plant positions q at which two fingertips pinch an object of `width` [m]:
-    the second fingertip's origin lies `width + 2 * skin radius` along the first
-    one's pad normal (+x of its fingertip frame), and the two pad normals face each
-    other within `max_misalignment` [rad]. Minimises the distance to `nominal` (plant
-    positions; default: those in `plant_context`). Raises RuntimeError if IK fails.
-    The pinch centre is then halfway between the two fingertip origins."""
-    if not np.isfinite(width) or width <= 0:
-        raise ValueError(f"width must be > 0, got {width!r}")
-    hand = (hand_model_instance if hand_model_instance is not None
-            else plant.GetModelInstanceByName("allegro_hand"))
-    first, second = (plant.GetFrameByName(FINGERTIP_FRAMES[f], hand) for f in fingers)
-    gap = width + 2 * TIP_RADIUS
-    ik = InverseKinematics(plant, plant_context, with_joint_limits=True)
-    tolerance = 1e-5
-    ik.AddPositionConstraint(second, np.zeros(3), first, [gap - tolerance, -tolerance, -tolerance],
-                             [gap + tolerance, tolerance, tolerance])
-    ik.AddAngleBetweenVectorsConstraint(first, [1.0, 0.0, 0.0], second, [-1.0, 0.0, 0.0], 0.0,
-                                        max_misalignment)
-    q = ik.q()
-    q_nominal = (plant.GetPositions(plant_context) if nominal is None
-                 else np.asarray(nominal, dtype=float))
-    ik.get_mutable_prog().AddQuadraticErrorCost(np.eye(len(q)), q_nominal, q)
-    ik.get_mutable_prog().SetInitialGuess(q, q_nominal)
-    result = Solve(ik.prog())
-    if not result.is_success():
-        raise RuntimeError(f"no pinch of width {width} m by {fingers} found by IK "
-                           f"({result.get_solution_result().name})")
-    return result.GetSolution(q)
-
-
-def PinchCenter(plant, plant_context, fingers=("thumb", "index"), hand_model_instance=None):
-    """The point halfway between the two fingertip origins, in W [m]."""
-    hand = (hand_model_instance if hand_model_instance is not None
-            else plant.GetModelInstanceByName("allegro_hand"))
-    origins = [plant.GetFrameByName(FINGERTIP_FRAMES[f], hand).CalcPoseInWorld(plant_context)
-               .translation() for f in fingers]
-    return (origins[0] + origins[1]) / 2
+class InverseKinematicsError(RuntimeError):
+    """No configuration found by inverse kinematics (a grasp, or an arm motion): the
+    targets are out of reach or conflict. Its message says what was asked and which
+    constraints were violated."""
 
 
 def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
@@ -70,8 +34,8 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     at their values in `plant_context`. With `link_clearance` [m], every collision
     geometry of the hand except the grasp's fingertip skins keeps that distance from the
     object and from each body in `avoid_bodies` (e.g. the table); `plant_context` must
-    then belong to a Diagram with the plant's SceneGraph. Raises RuntimeError if the IK
-    fails.
+    then belong to a Diagram with the plant's SceneGraph. Raises InverseKinematicsError if
+    the IK fails.
     """
     hand = (hand_model_instance if hand_model_instance is not None
             else plant.GetModelInstanceByName("allegro_hand"))
@@ -128,8 +92,9 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
             return result.GetSolution(q)
     violated = ", ".join(sorted({name.split("[")[0] for name in
                                  result.GetInfeasibleConstraintNames(prog)})) or "none named"
-    raise RuntimeError(f"no grasp with {list(fingers)} found by IK in {attempts} attempts "
-                       f"({result.get_solution_result().name}; violated: {violated})")
+    raise InverseKinematicsError(f"no grasp with {list(fingers)} found by IK in {attempts} "
+                                 f"attempts ({result.get_solution_result().name}; violated: "
+                                 f"{violated})")
 
 
 def _keep_links_clear(ik, plant, plant_context, hand, fingers, bodies, distance) -> None:

@@ -23,7 +23,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from geodex_drake.control import AddGeodexControl, GeodexSystems
-from geodex_drake.grasping import SolveGrasp
+from geodex_drake.grasping import InverseKinematicsError, SolveGrasp
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.scenario import Scenario
 from geodex_drake.systems.gravity_compensation import GravityCompensation
@@ -200,7 +200,7 @@ def _arm_positions(plant, q0, flange_poses) -> list[np.ndarray]:
         result = Solve(prog)
         if not result.is_success():
             offset = X_WF.translation() - X_WF0.translation()
-            raise RuntimeError(f"the flange cannot reach {np.round(offset, 4).tolist()} from its "
+            raise InverseKinematicsError(f"the flange cannot reach {np.round(offset, 4).tolist()} from its "
                                f"grasp pose (turned {_turn_deg(X_WF0, X_WF):.1f} deg) by IK")
         previous = result.GetSolution(q)
         columns.append(previous[arm_q])

@@ -154,18 +154,17 @@ def run_trial(spec: TrialSpec) -> dict:
     """Runs one trial (in whichever process) and returns its record: the
     ExperimentResult.record() with the trial's index ("trial") and perturbation, and for a
     pivot its angle and reference every ANGLE_PERIOD (angle_times_s [s], angle_deg,
-    angle_reference_deg [deg]). A trial whose station cannot be built (the inverse kinematics finds no grasp or arm motion for
-    its perturbed contacts) is recorded with its "error" and no metrics; the summary
-    counts it apart, as not run."""
+    angle_reference_deg [deg]). A trial whose station cannot be built (an
+    InverseKinematicsError: no grasp or arm motion for its perturbed contacts) is recorded
+    with its "error" and no metrics; the summary counts it apart, as not run."""
     from geodex_drake.experiment import LOG_PERIOD, RunExperiment
+    from geodex_drake.grasping import InverseKinematicsError
     from geodex_drake.scenario import LoadScenario
 
     scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
     try:
         result = RunExperiment(scenario, meshcat=None, progress=False)
-    except RuntimeError as error:
-        if "by IK" not in str(error):
-            raise
+    except InverseKinematicsError as error:
         return {"scenario": spec.scenario, "feedback": spec.feedback, "seed": spec.seed,
                 "trial": spec.index, "perturbation": spec.perturbation, "success": False,
                 "error": str(error)}

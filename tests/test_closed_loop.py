@@ -14,52 +14,68 @@ from pydrake.systems.primitives import VectorLogSink
 from geodex_drake import (AdmittanceParams, ForceEstimatorParams, ForcePlannerParams,
                           TactileSensorParams)
 from geodex_drake.control import AddGeodexControl
-from geodex_drake.grasping import PinchCenter, SolvePinch
+from geodex_drake.grasping import SolveGrasp
 from geodex_drake.models import AddGeodexPlant, model_url
 from geodex_drake.systems.common import ObjectParams, Status
 from geodex_drake.systems.gravity_compensation import GravityCompensation
 
 FINGERS = ["thumb", "index"]
 SPHERE_RADIUS = 0.03  # models/objects/sphere.sdf
+# Where the fixed hand's thumb and index fingertips pinch the sphere, along PINCH_AXIS_W
+# (from the thumb's contact to the index's, through the centre), in W.
+SPHERE_CENTER = (0.7207, -0.0532, 0.1874)  # [m]
+PINCH_AXIS_W = np.array([-0.1388, -0.0268, -0.9900]) / np.linalg.norm([-0.1388, -0.0268, -0.99])
 NOMINAL = {"joint_12": 1.2, "joint_13": 0.5, "joint_14": 0.5, "joint_15": 0.5,
            "joint_1": 0.6, "joint_2": 0.6, "joint_3": 0.3}
 
 
-def make_plant(builder, sphere_center=None):
+def make_plant(builder, sphere_center=None, *, weld=True):
+    """The fixed hand over the table, with the sphere at sphere_center: welded there, or a
+    free body there by default; finalized."""
     plant, _, parser = AddGeodexPlant(builder, "allegro_fixed_table")
     if sphere_center is not None:
-        x, y, z = sphere_center
+        at = "{translation: [%s, %s, %s]}" % tuple(sphere_center)
+        placement = (f"- add_weld: {{parent: world, child: sphere::sphere, X_PC: {at}}}" if weld
+                     else f"    default_free_body_pose: {{sphere: {at}}}")
         ProcessModelDirectives(LoadModelDirectivesFromString(f"""
 directives:
-- add_model: {{name: sphere, file: "{model_url('sphere')}"}}
-- add_weld:
-    parent: world
-    child: sphere::sphere
-    X_PC: {{translation: [{x}, {y}, {z}]}}
+- add_model:
+    name: sphere
+    file: "{model_url('sphere')}"
+{placement}
 """), plant, parser)
     plant.Finalize()
     return plant
 
 
-@pytest.fixture(scope="module")
-def pinch():
-    """The hand positions of the pinch and the sphere's centre, by IK."""
-    plant = make_plant(DiagramBuilder())
+def pinch_positions():
+    """The hand's positions of the pinch by IK (SolveGrasp): the thumb and the index
+    fingertip skins 0.25 mm deep in the sphere at the ends of its diameter along
+    PINCH_AXIS_W, their pads within 5 deg of the contact normals."""
+    plant = make_plant(DiagramBuilder(), SPHERE_CENTER, weld=False)
     context = plant.CreateDefaultContext()
     nominal = plant.GetPositions(context)
     for name, value in NOMINAL.items():
         nominal[plant.GetJointByName(name).position_start()] = value
-    # 0.5 mm narrower than the sphere: the fingertips start in light contact.
-    q = SolvePinch(plant, context, width=2 * SPHERE_RADIUS - 5e-4, fingers=FINGERS,
-                   nominal=nominal)
+    R_WO = plant.GetBodyByName("sphere").EvalPoseInWorld(context).rotation()
+    axis_O = R_WO.inverse() @ PINCH_AXIS_W
+    q = SolveGrasp(plant, context, object_body=plant.GetBodyByName("sphere"), fingers=FINGERS,
+                   contact_points_O=[-SPHERE_RADIUS * axis_O, SPHERE_RADIUS * axis_O],
+                   contact_normals_O=[axis_O, -axis_O], squeeze=2.5e-4,
+                   pad_alignment=np.radians(5.0), hand_alignment=np.pi, nominal=nominal)
     plant.SetPositions(context, q)
-    return q, PinchCenter(plant, context, FINGERS)
+    return plant.GetPositions(context, plant.GetModelInstanceByName("allegro_hand"))
 
 
-def run_pinch(pinch, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1):
-    q, center = pinch
+@pytest.fixture(scope="module")
+def pinch():
+    return pinch_positions()
+
+
+def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1):
+    """Simulates the pinch from the hand's positions q; returns the logged times and data."""
     builder = DiagramBuilder()
-    plant = make_plant(builder, center)
+    plant = make_plant(builder, SPHERE_CENTER)
     object_params = ObjectParams(mass=0.082, finger_friction=0.8)
     systems = AddGeodexControl(
         builder, plant, object_body=plant.GetBodyByName("sphere"), object_params=object_params,
@@ -90,11 +106,10 @@ def run_pinch(pinch, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1):
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(seed))
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
     hand = plant.GetModelInstanceByName("allegro_hand")
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), hand, q)
     systems.admittance_controller.SetDesiredPositions(
-        systems.admittance_controller.GetMyMutableContextFromRoot(context),
-        plant.GetPositions(plant.GetMyContextFromRoot(context), hand))
+        systems.admittance_controller.GetMyMutableContextFromRoot(context), q)
     simulator.AdvanceTo(duration)
     data = {name: log.FindLog(context).data().T for name, log in logs.items()}
     times = logs["desired"].FindLog(context).sample_times()

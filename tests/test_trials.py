@@ -206,9 +206,10 @@ def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
 
 def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
     import geodex_drake.experiment
+    from geodex_drake.grasping import InverseKinematicsError
 
     def no_grasp(scenario, **_):
-        raise RuntimeError("no grasp with ['thumb', 'index'] found by IK in 10 attempts")
+        raise InverseKinematicsError("no grasp with ['thumb', 'index'] found in 10 attempts")
 
     monkeypatch.setattr(geodex_drake.experiment, "RunExperiment", no_grasp)
     spec = trials.make_specs("sphere_pinch", n=1, feedbacks=["estimated"])[0]
@@ -224,8 +225,8 @@ def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
                                                                      "records": [record]}}}
     assert "0/0 (1 not run)" in trials.format_summary(document)
 
-    def other_failure(scenario, **_):
-        raise RuntimeError("something else broke")
+    def other_failure(scenario, **_):  # a RuntimeError that is not the IK's, even if it says so
+        raise RuntimeError("something else broke by IK")
 
     monkeypatch.setattr(geodex_drake.experiment, "RunExperiment", other_failure)
     with pytest.raises(RuntimeError, match="something else broke"):

@@ -171,24 +171,16 @@ def recorded_pinch(tmp_path_factory):
     from geodex_drake import (AdmittanceParams, ForceEstimatorParams, ForcePlannerParams,
                               TactileSensorParams)
     from geodex_drake.control import AddGeodexControl
-    from geodex_drake.grasping import PinchCenter, SolvePinch
     from geodex_drake.systems.common import ObjectParams
     from geodex_drake.systems.gravity_compensation import GravityCompensation
     from geodex_drake.visualization import AddGeodexVisualization
 
-    plant = rig.make_plant(DiagramBuilder())
-    plant_context = plant.CreateDefaultContext()
-    nominal = plant.GetPositions(plant_context)
-    for name, value in rig.NOMINAL.items():
-        nominal[plant.GetJointByName(name).position_start()] = value
-    q = SolvePinch(plant, plant_context, width=2 * rig.SPHERE_RADIUS - 5e-4,
-                   fingers=rig.FINGERS, nominal=nominal)
-    plant.SetPositions(plant_context, q)
-    center = PinchCenter(plant, plant_context, rig.FINGERS)
+    q = rig.pinch_positions()
+    center = np.asarray(rig.SPHERE_CENTER)
 
     meshcat = Meshcat()
     builder = DiagramBuilder()
-    plant = rig.make_plant(builder, center)
+    plant = rig.make_plant(builder, rig.SPHERE_CENTER)
     systems = AddGeodexControl(
         builder, plant, object_body=plant.GetBodyByName("sphere"),
         object_params=ObjectParams(mass=0.082, finger_friction=0.8),
@@ -205,11 +197,10 @@ def recorded_pinch(tmp_path_factory):
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(1))
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
     hand = plant.GetModelInstanceByName("allegro_hand")
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), hand, q)
     systems.admittance_controller.SetDesiredPositions(
-        systems.admittance_controller.GetMyMutableContextFromRoot(context),
-        plant.GetPositions(plant.GetMyContextFromRoot(context), hand))
+        systems.admittance_controller.GetMyMutableContextFromRoot(context), q)
     meshcat.StartRecording(frames_per_second=50)
     simulator.AdvanceTo(0.6)
     meshcat.StopRecording()
