@@ -18,7 +18,8 @@ from geodex_drake.systems.admittance import AdmittanceController, AdmittancePara
 from geodex_drake.systems.body_pose import BodyPoseSelector
 from geodex_drake.systems.common import ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
-from geodex_drake.systems.force_planner import ForcePlanner, ForcePlannerParams, PlannedContacts
+from geodex_drake.geometry.planned import PlannedContacts
+from geodex_drake.systems.force_planner import ForcePlanner, ForcePlannerParams
 from geodex_drake.systems.tactile_sensor import (AddTactileRandomSources, TactileSensorModel,
                                                  TactileSensorParams)
 

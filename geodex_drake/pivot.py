@@ -11,7 +11,7 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
 from geodex_drake.scenario import PivotSpec, Scenario
-from geodex_drake.systems.force_planner import PlannedContacts
+from geodex_drake.geometry.planned import PlannedContacts
 
 TABLE_NORMAL_W = np.array([0.0, 0.0, 1.0])
 

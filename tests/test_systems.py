@@ -9,9 +9,9 @@ from pydrake.systems.framework import DiagramBuilder
 from geodex_drake import (AdmittanceController, AdmittanceParams, ForceEstimator,
                           ForceEstimatorParams, ForcePlanner, ForcePlannerParams)
 from geodex_drake.geometry import ContactSet, estimate_forces, plan_forces
+from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.systems.common import ObjectParams, Status
-from geodex_drake.systems.force_planner import PlannedContacts
 
 # A 3-finger grasp (thumb, index, middle; the ring finger does not touch), in the
 # object frame O, and the object's pose in W.

@@ -6,8 +6,9 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from geodex_drake.geometry import (ContactTrajectory, DegenerateContactsError, PlanningError,
-                                   plan_forces, plan_trajectory)
+from geodex_drake.geometry import (DegenerateContactsError, PlanningError, plan_forces,
+                                   plan_trajectory)
+from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.geometry.planning import OBJECTIVES
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
@@ -41,23 +42,6 @@ class ForcePlannerParams:
     def planner_options(self) -> dict:
         return dict(min_force=self.min_force, edges=self.edges, max_force=self.max_force,
                     confidence=self.confidence)
-
-
-@dc.dataclass
-class PlannedContacts:
-    """A planned contact trajectory for extrinsic manipulation (pivoting), in W.
-
-    times: (T,) [s], increasing. finger_points, finger_normals: (T, k, 3) for the k
-    fingers of the grasp, in FINGERS order. extrinsic_points, extrinsic_normals:
-    (T, num_extrinsic, 3). com: (T, 3), the object's COM [m].
-    """
-
-    times: np.ndarray
-    finger_points: np.ndarray
-    finger_normals: np.ndarray
-    extrinsic_points: np.ndarray
-    extrinsic_normals: np.ndarray
-    com: np.ndarray
 
 
 class ForcePlanner(ContactInputs, LeafSystem):
@@ -210,24 +194,19 @@ class ForcePlanner(ContactInputs, LeafSystem):
 
     def _plan_schedule(self, trajectory: PlannedContacts):
         """Plans the whole trajectory: (times, desired (T, size), margins (T,), status (T,))."""
-        times = np.asarray(trajectory.times, dtype=float)
-        if times.ndim != 1 or len(times) < 1 or np.any(np.diff(times) <= 0):
-            raise ValueError(f"trajectory.times must be increasing, got {trajectory.times!r}")
-        k = len(self._params.fingers)
-        n_e = self._num_extrinsic
-        points = np.concatenate([np.reshape(trajectory.finger_points, (len(times), k, 3)),
-                                 np.reshape(trajectory.extrinsic_points, (len(times), n_e, 3))],
-                                axis=1)
-        normals = np.concatenate([np.reshape(trajectory.finger_normals, (len(times), k, 3)),
-                                  np.reshape(trajectory.extrinsic_normals, (len(times), n_e, 3))],
-                                 axis=1)
-        steps = ContactTrajectory(
-            positions=points, normals=normals,
-            friction=np.r_[np.full(k, self._object.finger_friction),
-                           np.full(n_e, self._object.extrinsic_friction)],
-            is_finger=np.r_[np.ones(k, bool), np.zeros(n_e, bool)],
-            sigma=np.r_[np.full(k, self._params.sigma), np.full(n_e, np.inf)],
-            mass=self._object.mass, com=trajectory.com, gravity=self._object.gravity,
+        if not isinstance(trajectory, PlannedContacts):
+            raise ValueError(f"trajectory must be a PlannedContacts, got "
+                             f"{type(trajectory).__name__}")
+        k, n_e = len(self._params.fingers), self._num_extrinsic
+        if (trajectory.num_fingers, trajectory.num_extrinsic) != (k, n_e):
+            raise ValueError(f"trajectory has {trajectory.num_fingers} finger and "
+                             f"{trajectory.num_extrinsic} extrinsic contacts; the planner has "
+                             f"{k} fingers {list(self._params.fingers)} and num_extrinsic={n_e}")
+        times = trajectory.times
+        steps = trajectory.contact_trajectory(
+            finger_friction=self._object.finger_friction,
+            extrinsic_friction=self._object.extrinsic_friction, sigma=self._params.sigma,
+            mass=self._object.mass, gravity=self._object.gravity,
             torque_tolerance=self._object.torque_tolerance)
         plans = plan_trajectory(steps, objective=self._params.objective, errors="return",
                                 **self._params.planner_options())
