@@ -180,6 +180,7 @@ class Scenario:
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
+        self.planner.check(trajectory=self.pivot is not None)
         for params in (self.estimator, self.planner, self.admittance):
             params.fingers = list(grasp.fingers)
 

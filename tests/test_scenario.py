@@ -38,10 +38,23 @@ def test_overrides_from_yaml_dict_and_assignments():
     ("wrench_grasp", "{feedback: telepathy}", r"feedback must be one of .* got 'telepathy'"),
     ("wrench_grasp", "{duration: -1}", r"duration must be > 0, got -1"),
     ("wrench_grasp", "{hand_gains: {p: -5.0}}", r"hand_gains.p must be >= 0, got -5.0"),
+    ("wrench_grasp", "{planner: {solver: socp, objective: min_norm}}",
+     r"ForcePlannerParams.objective='min_norm' is not supported with solver='socp'"),
+    ("wrench_grasp", "{planner: {solver: socp, edges: 8}}",
+     r"ForcePlannerParams.edges=8 is not supported with solver='socp'"),
+    ("cube_pivot", "{planner: {solver: socp}}",
+     r"ForcePlannerParams.solver='socp' is not supported with a trajectory"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):
         LoadScenario(scenario_name=name, overrides=overrides)
+
+
+def test_the_socp_loads_where_it_plans_everything_set():
+    scenario = LoadScenario(scenario_name="wrench_grasp", overrides={"planner": {"solver": "socp"}})
+    assert (scenario.planner.solver, scenario.planner.edges) == ("socp", None)
+    scenario = LoadScenario(scenario_name="cube_pivot", overrides={"planner": {"edges": 8}})
+    assert scenario.planner.planner_options()["edges"] == 8
 
 
 def test_bad_assignment():

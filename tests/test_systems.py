@@ -181,20 +181,26 @@ def test_planner_reports_an_infeasible_plan_and_holds_the_last_one():
                                   good)
 
 
-def test_planner_trajectory_mode_follows_the_planned_steps():
+def cube_pivot_contacts() -> PlannedContacts:
+    """Three steps of a cube's pivot: two fingers on its sides, two corners on the table."""
     times = np.array([0.0, 1.0, 2.0])
     angle = np.radians([0.0, 10.0, 20.0])
     fingers = np.stack([np.array([[0, -0.04, 0], [0, 0.04, 0]])] * 3)
     normals = np.stack([np.array([[0, 1, 0], [0, -1, 0]], dtype=float)] * 3)
     com = np.stack([[0.005 * np.sin(a), 0, 0] for a in angle])
     table = np.stack([np.array([[-0.005, -0.035, -0.056], [-0.005, 0.035, -0.056]])] * 3)
-    trajectory = PlannedContacts(times=times, finger_points=fingers, finger_normals=normals,
-                                 extrinsic_points=table,
-                                 extrinsic_normals=np.tile([0.0, 0.0, 1.0], (3, 2, 1)), com=com)
+    return PlannedContacts(times=times, finger_points=fingers, finger_normals=normals,
+                           extrinsic_points=table,
+                           extrinsic_normals=np.tile([0.0, 0.0, 1.0], (3, 2, 1)), com=com)
+
+
+CUBE = ObjectParams(mass=0.15, finger_friction=0.8, extrinsic_friction=0.6)
+
+
+def test_planner_trajectory_mode_follows_the_planned_steps():
     params = ForcePlannerParams(fingers=["thumb", "index"], sigma=0.5, period=0.1)
-    cube = ObjectParams(mass=0.15, finger_friction=0.8, extrinsic_friction=0.6)
-    planner = ForcePlanner(params=params, object_params=cube, num_extrinsic=2,
-                           trajectory=trajectory)
+    planner = ForcePlanner(params=params, object_params=CUBE, num_extrinsic=2,
+                           trajectory=cube_pivot_contacts())
     assert planner.num_input_ports() == 0 and planner.get_contact_points_input_port() is None
     _, desired, margins, status = planner.schedule
     assert np.all(status == Status.OK) and np.all(margins > -1e-9)
@@ -203,6 +209,66 @@ def test_planner_trajectory_mode_follows_the_planned_steps():
     context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
     np.testing.assert_array_equal(planner.get_desired_forces_output_port().Eval(context),
                                   desired[1])
+
+
+def test_planner_honours_edges():
+    """edges reaches the geometric planner: 4-sided pyramids plan other forces than 12."""
+    desired = {}
+    for edges in (4, None):
+        planner = ForcePlanner(params=ForcePlannerParams(edges=edges), object_params=OBJECT)
+        context = planner.CreateDefaultContext()
+        fix_contacts(planner, context, with_readings=False)
+        context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+        desired[edges] = planner.get_desired_forces_output_port().Eval(context).reshape(-1, 3)
+    np.testing.assert_allclose(desired[4][:3], plan_forces(grasp_in_world(), edges=4).forces,
+                               atol=1e-12)
+    np.testing.assert_allclose(desired[None][:3], plan_forces(grasp_in_world(), edges=12).forces,
+                               atol=1e-12)
+    assert np.max(np.abs(desired[4] - desired[None])) > 0.01
+
+
+def test_planner_margin_is_zero_before_the_first_plan_then_held():
+    params = ForcePlannerParams(objective="max_margin", max_force=20.0)  # a margin > 0
+    planner = ForcePlanner(params=params, object_params=OBJECT)
+    context = planner.CreateDefaultContext()
+    assert planner.get_margin_output_port().Eval(context)[0] == 0.0
+    assert planner.get_status_output_port().Eval(context)[0] == Status.NOT_PLANNED
+    fix_contacts(planner, context, with_readings=False)
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    margin = planner.get_margin_output_port().Eval(context)[0]
+    expected = plan_forces(grasp_in_world(), objective="max_margin", max_force=20.0).min_margin
+    assert margin == pytest.approx(expected) and margin > 1.0
+    planner.get_in_contact_input_port().FixValue(context, [1.0, 0, 0, 0])  # one finger left
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    assert planner.get_status_output_port().Eval(context)[0] == Status.TOO_FEW_CONTACTS
+    assert planner.get_margin_output_port().Eval(context)[0] == margin
+
+
+@pytest.mark.parametrize("params, trajectory, pattern", [
+    (dict(solver="socp", objective="max_margin", max_force=20.0), False,
+     r"ForcePlannerParams.objective='max_margin' is not supported with solver='socp'"),
+    (dict(solver="socp", objective="min_norm"), False,
+     r"ForcePlannerParams.objective='min_norm' is not supported with solver='socp'"),
+    (dict(solver="socp", edges=8), False,
+     r"ForcePlannerParams.edges=8 is not supported with solver='socp'"),
+    (dict(solver="socp"), True,
+     r"ForcePlannerParams.solver='socp' is not supported with a trajectory"),
+    (dict(objective="max_margin"), False,
+     r"ForcePlannerParams.objective='max_margin' needs ForcePlannerParams.max_force, got None"),
+    (dict(edges=2), False, r"ForcePlannerParams.edges must be an integer >= 3 or None, got 2"),
+])
+def test_planner_refuses_settings_it_would_ignore(params, trajectory, pattern):
+    params = ForcePlannerParams(fingers=["thumb", "index"], **params)
+    with pytest.raises(ValueError, match=pattern):
+        params.check(trajectory=trajectory)
+    with pytest.raises(ValueError, match=pattern):
+        ForcePlanner(params=params, object_params=CUBE, num_extrinsic=2,
+                     trajectory=cube_pivot_contacts() if trajectory else None)
+
+
+def test_planner_accepts_the_socp_and_max_margin_where_they_apply():
+    ForcePlannerParams(solver="socp").check()
+    ForcePlannerParams(objective="max_margin", max_force=20.0).check(trajectory=True)
 
 
 @pytest.mark.parametrize("make, pattern", [

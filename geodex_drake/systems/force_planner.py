@@ -15,23 +15,29 @@ from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, ch
                                          check_positive, make_contact_set, scatter_forces)
 
 SOLVERS = ("geometric", "socp")
+EDGES = 12  # the paper's friction pyramids
 
 
 @dc.dataclass
 class ForcePlannerParams:
     """solver: "geometric" (the ellipsoid LP) or "socp" (Drake + Clarabel, for
     comparison). objective, min_force [N], max_force [N] (None: no upper bound),
-    edges, confidence (None: the paper's 1 sigma): as for geometry.plan_forces.
-    sigma [N]: the tactile reading's standard deviation the plan is robust to.
-    period [s]: how often the planner checks its inputs; it replans only when the
-    touching fingers change or a contact moved more than replan_distance [m] or
-    turned more than replan_angle [rad]. fingers: the fingers of the grasp."""
+    edges, confidence (None: the paper's 1 sigma): as for geometry.plan_forces; edges
+    None is the paper's 12. sigma [N]: the tactile reading's standard deviation the plan
+    is robust to. period [s]: how often the planner checks its inputs; it replans only
+    when the touching fingers change or a contact moved more than replan_distance [m] or
+    turned more than replan_angle [rad]. fingers: the fingers of the grasp.
+
+    The SOCP minimises the total normal force over exact (circular) friction cones: it
+    takes objective "min_normal_force" only and no edges. A trajectory (pivoting) is
+    planned with the geometric planner. `check` rejects what would be ignored.
+    """
 
     solver: str = "geometric"
     objective: str = "min_normal_force"
     min_force: float = 0.5
     max_force: float | None = None
-    edges: int = 12
+    edges: int | None = None
     confidence: float | None = None
     sigma: float = 0.5
     period: float = 0.05
@@ -39,9 +45,44 @@ class ForcePlannerParams:
     replan_angle: float = 0.05
     fingers: list[str] = dc.field(default_factory=lambda: list(FINGERS))
 
+    def check(self, *, trajectory: bool = False) -> None:
+        """Raises ValueError naming a field whose value, or a pair of fields whose
+        combination, the planner cannot honour; `trajectory`: for the trajectory mode.
+        (The fingers are checked where the planner is built.)"""
+        if self.solver not in SOLVERS:
+            raise ValueError(f"ForcePlannerParams.solver must be one of {SOLVERS}, got "
+                             f"{self.solver!r}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"ForcePlannerParams.objective must be one of {OBJECTIVES}, got "
+                             f"{self.objective!r}")
+        check_positive("ForcePlannerParams", period=self.period, sigma=self.sigma,
+                       replan_distance=self.replan_distance, replan_angle=self.replan_angle)
+        if self.min_force < 0:
+            raise ValueError(f"ForcePlannerParams.min_force must be >= 0, got {self.min_force!r}")
+        if self.edges is not None and (isinstance(self.edges, bool)
+                                       or int(self.edges) != self.edges or self.edges < 3):
+            raise ValueError(f"ForcePlannerParams.edges must be an integer >= 3 or None, got "
+                             f"{self.edges!r}")
+        if self.objective == "max_margin" and self.max_force is None:
+            raise ValueError("ForcePlannerParams.objective='max_margin' needs "
+                             "ForcePlannerParams.max_force, got None")
+        if self.solver != "socp":
+            return
+        if self.objective != "min_normal_force":
+            raise ValueError(f"ForcePlannerParams.objective={self.objective!r} is not supported "
+                             f"with solver='socp' (it minimises the total normal force: "
+                             f"'min_normal_force')")
+        if self.edges is not None:
+            raise ValueError(f"ForcePlannerParams.edges={self.edges!r} is not supported with "
+                             f"solver='socp' (its friction cones are exact; leave edges None)")
+        if trajectory:
+            raise ValueError("ForcePlannerParams.solver='socp' is not supported with a "
+                             "trajectory (pivoting): the trajectory is planned with "
+                             "solver='geometric'")
+
     def planner_options(self) -> dict:
-        return dict(min_force=self.min_force, edges=self.edges, max_force=self.max_force,
-                    confidence=self.confidence)
+        return dict(min_force=self.min_force, edges=EDGES if self.edges is None else self.edges,
+                    max_force=self.max_force, confidence=self.confidence)
 
 
 class ForcePlanner(ContactInputs, LeafSystem):
@@ -68,7 +109,9 @@ class ForcePlanner(ContactInputs, LeafSystem):
         contact, in W [N].
     margin: (1,) the plan's smallest worst-case constraint margin over the trusted
         measurement ellipsoid [N] (>= 0 for a robust plan; the best reachable, < 0, when
-        INFEASIBLE).
+        INFEASIBLE). Never NaN: 0 before the first plan, and the last value while there
+        is no new one (TOO_FEW_CONTACTS, DEGENERATE; in trajectory mode a failed step
+        without a best margin reads 0).
     status: (1,) a `Status`: OK, TOO_FEW_CONTACTS, DEGENERATE, INFEASIBLE or NOT_PLANNED.
         When a plan fails, the last good desired forces are held.
 
@@ -80,16 +123,7 @@ class ForcePlanner(ContactInputs, LeafSystem):
     def __init__(self, *, params: ForcePlannerParams, object_params: ObjectParams,
                  num_extrinsic: int = 0, trajectory: PlannedContacts | None = None):
         super().__init__()
-        if params.solver not in SOLVERS:
-            raise ValueError(f"ForcePlannerParams.solver must be one of {SOLVERS}, got "
-                             f"{params.solver!r}")
-        if params.objective not in OBJECTIVES:
-            raise ValueError(f"ForcePlannerParams.objective must be one of {OBJECTIVES}, got "
-                             f"{params.objective!r}")
-        check_positive("ForcePlannerParams", period=params.period, sigma=params.sigma,
-                       replan_distance=params.replan_distance, replan_angle=params.replan_angle)
-        if params.min_force < 0:
-            raise ValueError(f"ForcePlannerParams.min_force must be >= 0, got {params.min_force!r}")
+        params.check(trajectory=trajectory is not None)
         object_params.check()
         self._params = dc.replace(params, fingers=check_fingers(params.fingers))
         self._object = dc.replace(object_params)
