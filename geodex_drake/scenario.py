@@ -28,6 +28,8 @@ from geodex_drake.systems.force_planner import ForcePlannerParams
 from geodex_drake.systems.tactile_sensor import TactileSensorParams
 
 SCENARIO_FILE = "geodex.scenarios.yaml"
+# The Scenario fields whose systems drive the grasp's fingers (their `fingers` is derived).
+SYSTEMS_WITH_FINGERS = ("estimator", "planner", "admittance")
 
 
 @dc.dataclass
@@ -127,7 +129,12 @@ class MetricsSpec:
 
 @dc.dataclass
 class Scenario:
-    """One experiment (see the module docstring); fields are filled from YAML."""
+    """One experiment (see the module docstring); fields are filled from YAML.
+
+    estimator.fingers, planner.fingers and admittance.fingers are left unset ([]): the
+    station builds those systems with grasp.fingers. Set, they must name the grasp's
+    fingers (in any order); check() rejects any other value.
+    """
 
     description: str = ""
     object: str = "wrench"
@@ -142,9 +149,11 @@ class Scenario:
     metrics: MetricsSpec = dc.field(default_factory=MetricsSpec)
     object_params: ObjectParams = dc.field(default_factory=ObjectParams)
     tactile: TactileSensorParams = dc.field(default_factory=TactileSensorParams)
-    estimator: ForceEstimatorParams = dc.field(default_factory=ForceEstimatorParams)
-    planner: ForcePlannerParams = dc.field(default_factory=ForcePlannerParams)
-    admittance: AdmittanceParams = dc.field(default_factory=AdmittanceParams)
+    # The fingers of these three are unset ([]): the station gives them grasp.fingers.
+    estimator: ForceEstimatorParams = dc.field(
+        default_factory=lambda: ForceEstimatorParams(fingers=[]))
+    planner: ForcePlannerParams = dc.field(default_factory=lambda: ForcePlannerParams(fingers=[]))
+    admittance: AdmittanceParams = dc.field(default_factory=lambda: AdmittanceParams(fingers=[]))
     hand_gains: HandGains = dc.field(default_factory=HandGains)
     pivot: PivotSpec | None = None
     camera_position: list[float] = dc.field(default_factory=lambda: [1.0, 0.6, 0.5])
@@ -152,7 +161,8 @@ class Scenario:
     name: str = ""
 
     def check(self) -> None:
-        """Raises ValueError naming a field whose value cannot run."""
+        """Raises ValueError naming a field whose value cannot run, or two fields that
+        contradict each other. Changes nothing."""
         if self.feedback not in FEEDBACK:
             raise ValueError(f"feedback must be one of {FEEDBACK}, got {self.feedback!r}")
         if not self.duration > 0:
@@ -181,8 +191,13 @@ class Scenario:
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
         self.planner.check(trajectory=self.pivot is not None)
-        for params in (self.estimator, self.planner, self.admittance):
-            params.fingers = list(grasp.fingers)
+        for key in SYSTEMS_WITH_FINGERS:
+            fingers = getattr(self, key).fingers
+            if fingers and (len(fingers) != len(grasp.fingers)
+                            or set(fingers) != set(grasp.fingers)):
+                raise ValueError(f"{key}.fingers={list(fingers)!r} differs from "
+                                 f"grasp.fingers={list(grasp.fingers)!r}; leave {key}.fingers "
+                                 f"unset: the station uses the grasp's fingers")
 
 
 def scenario_file() -> Path:

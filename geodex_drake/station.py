@@ -72,10 +72,12 @@ def _BuildStation(scenario: Scenario, *, meshcat=None) -> Station:
         arm_trajectory, hand_reference, planned_contacts = _pivot_motion(
             plant, object_body, q0, scenario, ik)
 
+    fingers = list(scenario.grasp.fingers)  # (Scenario.check: the systems' are unset or these)
     systems = AddGeodexControl(
         builder, plant, object_body=object_body, object_params=scenario.object_params,
-        tactile=scenario.tactile, estimator=scenario.estimator, planner=scenario.planner,
-        admittance=scenario.admittance, feedback=scenario.feedback,
+        tactile=scenario.tactile, estimator=dc.replace(scenario.estimator, fingers=fingers),
+        planner=dc.replace(scenario.planner, fingers=fingers),
+        admittance=dc.replace(scenario.admittance, fingers=fingers), feedback=scenario.feedback,
         planned_contacts=planned_contacts)
     if hand_reference is not None:
         reference = builder.AddNamedSystem(

@@ -1,5 +1,8 @@
 """Scenarios: loading, overrides, and clear errors."""
 
+import copy
+import re
+
 import pytest
 
 from geodex_drake.scenario import (LoadScenario, OverridesFromAssignments, ScenarioNames,
@@ -12,7 +15,7 @@ def test_every_scenario_loads_with_its_grasp():
     for name in names:
         scenario = LoadScenario(scenario_name=name)
         assert scenario.name == name and scenario.duration > 0
-        assert scenario.planner.fingers == scenario.grasp.fingers
+        assert scenario.planner.fingers == []  # unset: the station uses grasp.fingers
         assert len(scenario.grasp.contact_points) == len(scenario.grasp.fingers)
 
 
@@ -48,6 +51,30 @@ def test_overrides_from_yaml_dict_and_assignments():
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):
         LoadScenario(scenario_name=name, overrides=overrides)
+
+
+def test_check_changes_nothing():
+    scenario = LoadScenario(scenario_name="sphere_pinch",
+                            overrides={"admittance": {"fingers": ["index", "thumb"]}})
+    before = copy.deepcopy(scenario)
+    scenario.check()
+    for key in ("grasp", "estimator", "planner", "admittance", "pivot", "arm_motion"):
+        assert getattr(scenario, key) == getattr(before, key)
+    assert scenario.admittance.fingers == ["index", "thumb"] and scenario.planner.fingers == []
+
+
+@pytest.mark.parametrize("key", ["estimator", "planner", "admittance"])
+def test_system_fingers_other_than_the_grasps_are_refused(key):
+    with pytest.raises(ValueError, match=re.escape(
+            f"{key}.fingers=['thumb'] differs from grasp.fingers=['thumb', 'index', "
+            f"'middle']; leave {key}.fingers unset")):
+        LoadScenario(scenario_name="wrench_grasp", overrides={key: {"fingers": ["thumb"]}})
+    with pytest.raises(ValueError, match=f"{key}.fingers=.*'ring'.* differs from grasp"):
+        LoadScenario(scenario_name="wrench_grasp",
+                     overrides={key: {"fingers": ["thumb", "index", "middle", "ring"]}})
+    scenario = LoadScenario(scenario_name="wrench_grasp",
+                            overrides={key: {"fingers": ["middle", "index", "thumb"]}})
+    assert getattr(scenario, key).fingers == ["middle", "index", "thumb"]
 
 
 def test_the_socp_loads_where_it_plans_everything_set():
