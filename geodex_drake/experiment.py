@@ -12,13 +12,23 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
 from geodex_drake.models.taxels import FINGERS
+from geodex_drake.motion import HAND
 from geodex_drake.scenario import Scenario
-from geodex_drake.station import HAND, _BuildStation
+from geodex_drake.station import MakeStation
 
 LOG_PERIOD = 0.01  # [s]
+# ExperimentResult's signals: the station's output ports they are logged from.
+LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
+                "estimated": "force_estimator.estimated_forces_W",
+                "raw": "raw_forces.estimated_forces_W",
+                "true": "tactile_sensor.true_contact_forces_W",
+                "planner_status": "force_planner.status",
+                "estimator_status": "force_estimator.status",
+                "positions": "plant.state"}
 
 
 @dc.dataclass
@@ -77,27 +87,15 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
     """Simulates `scenario` for its duration and returns the logged result. With
     `progress`, prints the simulated time on one line; with `meshcat`, records the
     run (and writes it to `html` as a self-contained page, if given)."""
-    station = _BuildStation(scenario, meshcat=meshcat)
-    builder, plant, systems = station.builder, station.plant, station.systems
-    logged = {
-        "desired": systems.force_planner.get_desired_forces_output_port(),
-        "estimated": systems.force_estimator.get_estimated_forces_output_port(),
-        "raw": systems.raw_forces.get_estimated_forces_output_port(),
-        "true": systems.tactile_sensor.get_true_contact_forces_output_port(),
-        "planner_status": systems.force_planner.get_status_output_port(),
-        "estimator_status": systems.force_estimator.get_status_output_port(),
-        "positions": plant.get_state_output_port(),
-    }
-    logs = {}
-    for name, port in logged.items():
-        logs[name] = builder.AddNamedSystem(f"log_{name}",
-                                            VectorLogSink(port.size(), publish_period=LOG_PERIOD))
-        builder.Connect(port, logs[name].get_input_port())
+    station = MakeStation(scenario, meshcat=meshcat)
+    builder = DiagramBuilder()
+    builder.AddSystem(station)
+    logs = {name: LogVectorOutput(station.GetOutputPort(port), builder, LOG_PERIOD)
+            for name, port in LOGGED_PORTS.items()}
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), station.grasp_positions)
     simulator.Initialize()
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=50.0)
@@ -112,7 +110,7 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
             WriteStaticHtml(meshcat, html, camera_position=scenario.camera_position,
                             camera_target=scenario.camera_target)
     data = {name: log.FindLog(context) for name, log in logs.items()}
-    result = _make_result(scenario, plant, data, wall)
+    result = _make_result(scenario, station.GetSubsystemByName("plant"), data, wall)
     result.metrics = grasp_metrics(result, scenario)
     return result
 

@@ -10,7 +10,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
-from geodex_drake.scenario import PivotSpec, Scenario
+from geodex_drake.scenario import GraspSpec, PivotSpec
 from geodex_drake.geometry.planned import PlannedContacts
 
 TABLE_NORMAL_W = np.array([0.0, 0.0, 1.0])
@@ -49,19 +49,20 @@ def ObjectAngle(spec: PivotSpec, R_WO0, R_WO) -> np.ndarray:
     return spec.start_angle + np.degrees(angles)
 
 
-def PlannedPivotContacts(scenario: Scenario, X_WO0: RigidTransform) -> PlannedContacts:
-    """The contacts along the reference (the fingers where the grasp puts them on the
-    object, the table contacts at pivot.extrinsic_points), at pivot.steps times from the
-    start of the turn to its end, preceded by the start at t = 0."""
-    spec, grasp = scenario.pivot, scenario.grasp
-    times = np.r_[0.0, np.linspace(spec.times[0], spec.times[1], spec.steps)]
+def PlannedPivotContacts(pivot: PivotSpec, grasp: GraspSpec, X_WO0: RigidTransform, *,
+                         com_O) -> PlannedContacts:
+    """The contacts along the reference, in W: the fingers where the grasp puts them on the
+    object, the table contacts at pivot.extrinsic_points, and the COM (com_O, in the
+    object frame [m]), at pivot.steps times from the start of the turn to its end,
+    preceded by the start at t = 0; X_WO0 is the object's pose at the start."""
+    times = np.r_[0.0, np.linspace(pivot.times[0], pivot.times[1], pivot.steps)]
     p_OC = np.asarray(grasp.contact_points, dtype=float)
     n_O = np.asarray(grasp.contact_normals, dtype=float)
     n_O = n_O / np.linalg.norm(n_O, axis=1, keepdims=True)
-    p_OE = np.reshape(np.asarray(spec.extrinsic_points, dtype=float), (-1, 3))
-    com_O = np.asarray(scenario.object_params.com, dtype=float)
-    poses = [TurnAboutPivot(spec, X_WO0, a - spec.start_angle) @ X_WO0
-             for a in ReferenceAngle(spec, times)]
+    p_OE = np.reshape(np.asarray(pivot.extrinsic_points, dtype=float), (-1, 3))
+    com_O = np.asarray(com_O, dtype=float)
+    poses = [TurnAboutPivot(pivot, X_WO0, a - pivot.start_angle) @ X_WO0
+             for a in ReferenceAngle(pivot, times)]
     return PlannedContacts(
         times=times,
         finger_points=np.array([(X @ p_OC.T).T for X in poses]),

@@ -187,6 +187,10 @@ class Scenario:
                                  f"{pivot.steps!r} and {pivot.waypoints!r}")
         if len(self.arm_motion.times) != len(self.arm_motion.offsets):
             raise ValueError("arm_motion.times and arm_motion.offsets must have the same length")
+        if self.pivot is not None and self.arm_motion != ArmMotion():
+            raise ValueError(f"arm_motion={self.arm_motion!r} is not used with a pivot (the "
+                             f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
+                             f"unset")
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")

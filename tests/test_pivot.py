@@ -36,7 +36,8 @@ def test_turn_keeps_the_pivot_and_object_angle_reads_it_back():
 
 def test_planned_contacts_follow_the_turn():
     scenario = LoadScenario(scenario_name="cube_pivot")
-    planned = PlannedPivotContacts(scenario, X_WO0)
+    planned = PlannedPivotContacts(scenario.pivot, scenario.grasp, X_WO0,
+                                   com_O=scenario.object_params.com)
     T = len(planned.times)
     assert T == SPEC.steps + 1 and planned.times[0] == 0.0
     assert planned.finger_points.shape == (T, 2, 3)
@@ -48,6 +49,11 @@ def test_planned_contacts_follow_the_turn():
     np.testing.assert_allclose(planned.extrinsic_points[..., 2], 0.0, atol=1e-12)
     gaps = np.linalg.norm(planned.finger_points[:, 0] - planned.finger_points[:, 1], axis=1)
     np.testing.assert_allclose(gaps, 0.08, atol=1e-12)
+    # The COM turns with the object about the pivot point, which stays put.
+    com_O, p_WP = np.asarray(scenario.object_params.com), X_WO0 @ np.asarray(SPEC.point)
+    np.testing.assert_allclose(planned.com[0], X_WO0 @ com_O, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(planned.com - p_WP, axis=1),
+                               np.linalg.norm(X_WO0 @ com_O - p_WP), atol=1e-12)
     final_x_axis = planned.finger_normals[-1, 1] * -1  # index normal is -y_O
     assert np.degrees(np.arctan2(-final_x_axis[0], final_x_axis[1])) == pytest.approx(30.0)
 
@@ -56,6 +62,8 @@ def test_planned_contacts_follow_the_turn():
     ({"pivot": {"times": [3.0, 2.0]}}, r"pivot.times must be \[start, end\]"),
     ({"pivot": {"arm_fraction": 1.5}}, r"pivot.arm_fraction must be in \[0, 1\], got 1.5"),
     ({"pivot": {"axis": [0, 0, 0]}}, r"pivot.axis must be nonzero"),
+    ({"arm_motion": {"times": [0.0, 1.0], "offsets": [[0, 0, 0], [0, 0, 0.05]]}},
+     r"arm_motion=ArmMotion\(times=\[0.0, 1.0\].* is not used with a pivot"),
 ])
 def test_bad_pivots_name_what_is_wrong(overrides, pattern):
     with pytest.raises(ValueError, match=pattern):

@@ -1,27 +1,69 @@
 """The station builds for every scenario, and a short run logs and scores it."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
+from pydrake.common import RandomGenerator
 
 from geodex_drake.experiment import RunExperiment
 from geodex_drake.models.taxels import FINGERS
+from geodex_drake.motion import PlanStationMotion, StationMotion
 from geodex_drake.scenario import LoadScenario, ScenarioNames
 from geodex_drake.station import MakeStation
 
 SUBSYSTEMS = {"plant", "scene_graph", "tactile_sensor", "force_estimator", "force_planner",
               "admittance_controller", "raw_forces", "object_pose", "arm_trajectory",
               "gravity_compensation"}
+OUTPUT_PORTS = {
+    "plant.state", "plant.body_poses", "plant.contact_results", "scene_graph.query",
+    "tactile_sensor.taxel_forces", "tactile_sensor.finger_forces",
+    "tactile_sensor.contact_points_W", "tactile_sensor.contact_normals_W",
+    "tactile_sensor.in_contact", "tactile_sensor.true_contact_forces_W",
+    "tactile_sensor.true_finger_forces", "object_pose.X_WB",
+    "force_estimator.estimated_forces_W", "force_estimator.status",
+    "raw_forces.estimated_forces_W", "raw_forces.status",
+    "force_planner.desired_forces_W", "force_planner.margin", "force_planner.status",
+    "admittance_controller.hand_desired_state"}
+
+
+def actuated_positions(plant, context, instance_name):
+    """The instance's actuated joint positions in actuator order (its desired-state order)."""
+    instance = plant.GetModelInstanceByName(instance_name)
+    q = plant.GetPositions(context)
+    return q[[plant.get_joint_actuator(a).joint().position_start()
+              for a in plant.GetJointActuatorIndices(instance)]]
 
 
 @pytest.mark.parametrize("name", list(ScenarioNames()))
-def test_station_builds_with_named_subsystems(name):
-    diagram = MakeStation(LoadScenario(scenario_name=name), meshcat=None)
-    names = {system.get_name() for system in diagram.GetSystems()}
-    assert SUBSYSTEMS <= names
-    plant = diagram.GetSubsystemByName("plant")
-    context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
-    # The default context is the grasp: each finger's skin on its contact point.
+def test_station_builds_with_named_subsystems_and_ports(name):
     scenario = LoadScenario(scenario_name=name)
+    motion = PlanStationMotion(scenario)
+    diagram = MakeStation(scenario, meshcat=None, motion=motion)
+    names = {system.get_name() for system in diagram.GetSystems()}
+    assert SUBSYSTEMS <= names and (scenario.pivot is None) == ("hand_reference" not in names)
+    assert {diagram.get_output_port(i).get_name()
+            for i in range(diagram.num_output_ports())} == OUTPUT_PORTS
+    assert diagram.num_input_ports() == 0
+    plant = diagram.GetSubsystemByName("plant")
+    extrinsic = 0 if scenario.pivot is None else len(scenario.pivot.extrinsic_points)
+    for port, size in [("plant.state", plant.num_multibody_states()),
+                       ("tactile_sensor.true_contact_forces_W", 12),
+                       ("force_estimator.estimated_forces_W", 3 * (4 + extrinsic)),
+                       ("force_planner.desired_forces_W", 3 * (4 + extrinsic)),
+                       ("force_planner.margin", 1), ("admittance_controller.hand_desired_state", 32)]:
+        assert diagram.GetOutputPort(port).size() == size, port
+    # The default context, and a random one, start at the grasp: each finger's skin on its
+    # contact point; the hand's desired positions there too, the arm's reference at q0.
+    diagram_context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(diagram_context, RandomGenerator(7))
+    context = plant.GetMyContextFromRoot(diagram_context)
+    np.testing.assert_array_equal(plant.GetPositions(context), motion.q0)
+    np.testing.assert_array_equal(
+        diagram.GetOutputPort("admittance_controller.hand_desired_state").Eval(
+            diagram_context)[:16], actuated_positions(plant, context, "allegro_hand"))
+    np.testing.assert_allclose(motion.arm_trajectory.value(0.0).ravel(),
+                               actuated_positions(plant, context, "fr3"), atol=1e-12)
     body = plant.GetBodyByName(scenario.object)
     X_WO = body.EvalPoseInWorld(context)
     for finger, p_OC, n_O in zip(scenario.grasp.fingers, scenario.grasp.contact_points,
@@ -30,6 +72,37 @@ def test_station_builds_with_named_subsystems(name):
         n_O = np.asarray(n_O) / np.linalg.norm(n_O)
         skin_point = X_WO.inverse() @ p_WF + 0.012 * n_O  # `squeeze` deep in the object
         assert np.linalg.norm(skin_point - (p_OC + scenario.grasp.squeeze * n_O)) < 2e-4  # IK: 1e-4 a side
+    if scenario.pivot is None:
+        assert motion.hand_reference is None and motion.planned_contacts is None
+    else:  # the fingers' reference starts at the grasp, the planned contacts where they touch
+        np.testing.assert_allclose(motion.hand_reference.value(0.0).ravel(),
+                                   actuated_positions(plant, context, "allegro_hand"),
+                                   atol=1e-12)
+        planned = motion.planned_contacts
+        assert planned.num_steps == scenario.pivot.steps + 1 and planned.num_extrinsic == extrinsic
+        np.testing.assert_allclose(planned.finger_points[0],
+                                   [X_WO @ np.asarray(p) for p in scenario.grasp.contact_points],
+                                   atol=1e-12)
+
+
+def test_the_station_starts_where_its_motion_says():
+    """A negative control: the station takes q0 from the motion it is given, not from the
+    scenario; a motion of another plant is refused."""
+    scenario = LoadScenario(scenario_name="sphere_pinch")
+    motion = PlanStationMotion(scenario)
+    q0 = motion.q0.copy()
+    plant = MakeStation(scenario, motion=motion).GetSubsystemByName("plant")
+    q0[plant.GetJointByName("joint_1").position_start()] += 0.1
+    moved = MakeStation(scenario, motion=dc.replace(motion, q0=q0))
+    plant = moved.GetSubsystemByName("plant")
+    q = plant.GetPositions(plant.GetMyContextFromRoot(moved.CreateDefaultContext()))
+    np.testing.assert_array_equal(q, q0)
+    assert np.max(np.abs(q - motion.q0)) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match=rf"motion must be a StationMotion with q0 of size "
+                                         rf"{len(q0)}"):
+        MakeStation(scenario, motion=dc.replace(motion, q0=q0[:-1]))
+    with pytest.raises(ValueError, match=r"q0 must be a finite vector"):
+        StationMotion(q0=np.full(3, np.nan), arm_trajectory=motion.arm_trajectory)
 
 
 @pytest.mark.parametrize("feedback", ["estimated", "raw"])

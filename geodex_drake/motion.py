@@ -1,0 +1,236 @@
+"""The station's motion, planned once from the scenario by inverse kinematics: the grasp
+positions, the arm's trajectory and, for a pivot, the fingers' reference and the planned
+contacts.
+
+    motion = PlanStationMotion(scenario)
+    diagram = MakeStation(scenario, motion=motion)   # (MakeStation plans it if not given)
+
+Each step gets the part of the scenario it needs (GraspSpec, ArmMotion, PivotSpec); the
+inverse kinematics runs on a copy of the scenario's plant with its SceneGraph, so that
+the grasp can keep the hand's links clear of the object and the table.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+from pydrake.solvers import Solve
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.trajectories import PiecewisePolynomial
+
+from geodex_drake.geometry.planned import PlannedContacts
+from geodex_drake.grasping import InverseKinematicsError, SolveGrasp
+from geodex_drake.models import AddGeodexPlant
+from geodex_drake.pivot import PlannedPivotContacts, ReferenceAngle, TurnAboutPivot
+from geodex_drake.scenario import ArmMotion, GraspSpec, PivotSpec, Scenario
+
+ARM, HAND, FLANGE = "fr3", "allegro_hand", "fr3_link8"  # model instances, the arm's flange
+
+
+@dc.dataclass(frozen=True, eq=False)
+class StationMotion:
+    """What the station follows, planned before it is built.
+
+    q0: (nq,) the plant's positions at the start: the object where the models put it,
+        the arm and the hand at the grasp [m, rad; quaternions for free bodies].
+    arm_trajectory: the arm's joint positions over time [rad, s], in the arm's actuator
+        order (its desired-state input port), starting at q0's.
+    hand_reference: for a pivot, the hand's joint positions over time [rad, s] in the
+        hand's actuator order, which keep the grasp's contacts on the turning object (the
+        admittance controller's reference); None otherwise.
+    planned_contacts: for a pivot, the contacts along the reference turn, in W (the force
+        planner's trajectory); None otherwise.
+    """
+
+    q0: np.ndarray
+    arm_trajectory: PiecewisePolynomial
+    hand_reference: PiecewisePolynomial | None = None
+    planned_contacts: PlannedContacts | None = None
+
+    def __post_init__(self):
+        q0 = np.array(self.q0, dtype=float)
+        if q0.ndim != 1 or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must be a finite vector, got {self.q0!r}")
+        q0.setflags(write=False)
+        object.__setattr__(self, "q0", q0)
+
+
+def PlanStationMotion(scenario: Scenario) -> StationMotion:
+    """The motion of `scenario`: the grasp (grasp), then the arm's trajectory (arm_motion),
+    or for a pivot the turn (pivot) with the fingers' reference and the planned contacts.
+    Raises InverseKinematicsError when no grasp or arm motion is found, and ValueError
+    for a scenario that cannot run."""
+    scenario.check()
+    ik = _IkPlant.build(scenario.plant_config, scenario.directives, scenario.object)
+    q0 = _grasp_positions(ik, scenario.grasp)
+    if scenario.pivot is None:
+        return StationMotion(q0=q0, arm_trajectory=_arm_trajectory(ik.plant, q0,
+                                                                   scenario.arm_motion))
+    arm, hand, planned = _pivot_motion(ik, q0, scenario.grasp, scenario.pivot,
+                                       com_O=scenario.object_params.com)
+    return StationMotion(q0=q0, arm_trajectory=arm, hand_reference=hand,
+                         planned_contacts=planned)
+
+
+def GetObjectBody(plant, name: str):
+    """The body `name` of plant; ValueError if the scenario's models have none."""
+    if not plant.HasBodyNamed(name):
+        raise ValueError(f"object {name!r} is not a body of the scenario's models")
+    return plant.GetBodyByName(name)
+
+
+def _actuated_position_indices(plant, instance) -> np.ndarray:
+    """The instance's actuated joints' position indices, in actuator order (the order
+    of its desired-state input port)."""
+    return np.array([plant.get_joint_actuator(a).joint().position_start()
+                     for a in plant.GetJointActuatorIndices(instance)])
+
+
+@dc.dataclass
+class _IkPlant:
+    """A copy of the scenario's plant in its own Diagram with a SceneGraph."""
+
+    diagram: object
+    plant: object
+    plant_context: object  # the plant's, in the diagram's context
+    context: object        # the diagram's (it owns plant_context)
+    object_body: object
+
+    @staticmethod
+    def build(plant_config, directives, object_name: str) -> "_IkPlant":
+        builder = DiagramBuilder()
+        plant, _, parser = AddGeodexPlant(builder, plant_config=plant_config)
+        ProcessModelDirectives(ModelDirectives(directives=directives), plant, parser)
+        plant.Finalize()
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        return _IkPlant(diagram, plant, plant.GetMyMutableContextFromRoot(context), context,
+                        GetObjectBody(plant, object_name))
+
+    def solve_grasp(self, grasp: GraspSpec, q, **options) -> np.ndarray:
+        """SolveGrasp for `grasp` from positions q (the object where q has it)."""
+        plant = self.plant
+        plant.SetPositions(self.plant_context, q)
+        table = [plant.GetBodyByName("table")] if plant.HasBodyNamed("table") else []
+        options = {"pad_alignment": grasp.pad_alignment,
+                   "hand_alignment": grasp.hand_alignment, **options}
+        return SolveGrasp(plant, self.plant_context, object_body=self.object_body,
+                          fingers=grasp.fingers, contact_points_O=grasp.contact_points,
+                          contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
+                          hand_direction_W=grasp.hand_direction,
+                          link_clearance=grasp.link_clearance, avoid_bodies=table, **options)
+
+
+def _grasp_positions(ik: _IkPlant, grasp: GraspSpec) -> np.ndarray:
+    """The plant's positions at the start: the object where the models put it, the arm
+    and hand at the grasp, near grasp.nominal_positions."""
+    plant = ik.plant
+    context = plant.CreateDefaultContext()
+    nominal = plant.GetPositions(context)
+    for name, value in grasp.nominal_positions.items():
+        if not plant.HasJointNamed(name):
+            raise ValueError(f"grasp.nominal_positions: no joint named {name!r}")
+        nominal[plant.GetJointByName(name).position_start()] = value
+    return ik.solve_grasp(grasp, plant.GetPositions(context), nominal=nominal)
+
+
+def _arm_trajectory(plant, q0, arm_motion: ArmMotion) -> PiecewisePolynomial:
+    """The arm's joint positions over time: the flange passes through arm_motion's
+    offsets from its grasp pose, orientation kept, by IK at each waypoint."""
+    X_WF0 = _flange_pose(plant, q0)
+    poses = [RigidTransform(X_WF0.rotation(), X_WF0.translation() + np.asarray(offset, float))
+             for offset in arm_motion.offsets]
+    return _smooth(arm_motion.times, _arm_positions(plant, q0, poses))
+
+
+def _flange_pose(plant, q) -> RigidTransform:
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    return plant.GetFrameByName(FLANGE, plant.GetModelInstanceByName(ARM)).CalcPoseInWorld(
+        context)
+
+
+def _arm_positions(plant, q0, flange_poses) -> list[np.ndarray]:
+    """The arm's joint positions (actuator order) that put the flange at each pose, by IK
+    from one pose to the next; q0's where the pose is q0's."""
+    arm = plant.GetModelInstanceByName(ARM)
+    context = plant.CreateDefaultContext()
+    flange = plant.GetFrameByName(FLANGE, arm)
+    X_WF0 = _flange_pose(plant, q0)
+    arm_q = _actuated_position_indices(plant, arm)
+    others = np.setdiff1d(np.arange(plant.num_positions()), arm_q)
+    columns, previous = [], q0
+    for X_WF in flange_poses:
+        if X_WF.IsNearlyEqualTo(X_WF0, 1e-12):
+            columns.append(q0[arm_q])
+            continue
+        ik = InverseKinematics(plant, context, with_joint_limits=True)
+        q = ik.q()
+        p = X_WF.translation()
+        ik.AddPositionConstraint(flange, np.zeros(3), plant.world_frame(), p - 1e-5, p + 1e-5)
+        ik.AddOrientationConstraint(flange, RotationMatrix(), plant.world_frame(),
+                                    X_WF.rotation(), 1e-4)
+        prog = ik.get_mutable_prog()
+        prog.AddBoundingBoxConstraint(q0[others], q0[others], q[others])
+        prog.AddQuadraticErrorCost(np.eye(len(q)), previous, q)
+        prog.SetInitialGuess(q, previous)
+        result = Solve(prog)
+        if not result.is_success():
+            offset = X_WF.translation() - X_WF0.translation()
+            raise InverseKinematicsError(
+                f"the flange cannot reach {np.round(offset, 4).tolist()} from its grasp pose "
+                f"(turned {_turn_deg(X_WF0, X_WF):.1f} deg) by IK")
+        previous = result.GetSolution(q)
+        columns.append(previous[arm_q])
+    return columns
+
+
+def _turn_deg(X_a, X_b) -> float:
+    return float(np.degrees(X_a.rotation().InvertAndCompose(X_b.rotation())
+                            .ToAngleAxis().angle()))
+
+
+def _smooth(times, columns) -> PiecewisePolynomial:
+    """A shape-preserving cubic through the columns: no overshoot, and zero velocity
+    wherever the motion pauses, so it starts and stops smoothly."""
+    times = np.asarray(times, dtype=float)
+    if len(times) == 1:  # hold still
+        times, columns = np.array([0.0, 1.0]), [columns[0], columns[0]]
+    return PiecewisePolynomial.CubicShapePreserving(times, np.column_stack(columns),
+                                                    zero_end_point_derivatives=True)
+
+
+def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O):
+    """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle),
+    the fingers' reference (the grasp's contacts kept on the turning object, by IK with
+    the arm on its path) and the planned contacts."""
+    plant, object_body = ik.plant, ik.object_body
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    X_WO0 = object_body.EvalPoseInWorld(context)
+    X_WF0 = _flange_pose(plant, q0)
+    times = np.r_[0.0, np.linspace(pivot.times[0], pivot.times[1], pivot.waypoints)]
+    turns = ReferenceAngle(pivot, times) - pivot.start_angle
+    arm_columns = _arm_positions(plant, q0, [
+        TurnAboutPivot(pivot, X_WO0, pivot.arm_fraction * turn) @ X_WF0 for turn in turns])
+    arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
+    hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
+    hand_columns, q = [], q0.copy()
+    for turn, arm_column in zip(turns, arm_columns):
+        if pivot.arm_fraction == 1.0:  # the hand's base does it all; the fingers hold
+            hand_columns.append(q0[hand_q])
+            continue
+        q = q.copy()
+        q[arm_q] = arm_column
+        plant.SetPositions(context, q)
+        plant.SetFreeBodyPose(context, object_body, TurnAboutPivot(pivot, X_WO0, turn) @ X_WO0)
+        q = ik.solve_grasp(grasp, plant.GetPositions(context), nominal=q,
+                           pad_alignment=pivot.pad_alignment, hand_alignment=np.pi,
+                           fixed_position_indices=arm_q, clearance=0.0)
+        hand_columns.append(q[hand_q])
+    return (_smooth(times, arm_columns), _smooth(times, hand_columns),
+            PlannedPivotContacts(pivot, grasp, X_WO0, com_O=com_O))
