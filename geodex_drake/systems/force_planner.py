@@ -6,10 +6,9 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from geodex_drake.geometry import (DegenerateContactsError, PlanningError, plan_forces,
-                                   plan_trajectory)
+from geodex_drake.geometry import (OBJECTIVES, DegenerateContactsError, PlanningError,
+                                   plan_forces, plan_trajectory)
 from geodex_drake.geometry.planned import PlannedContacts
-from geodex_drake.geometry.planning import OBJECTIVES
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
                                          check_positive, make_contact_set, scatter_forces)
