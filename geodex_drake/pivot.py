@@ -10,8 +10,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
-from geodex_drake.scenario import GraspSpec, PivotSpec
 from geodex_drake.geometry.planned import PlannedContacts
+from geodex_drake.scenario import GraspSpec, PivotSpec
 
 TABLE_NORMAL_W = np.array([0.0, 0.0, 1.0])
 
