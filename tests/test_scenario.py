@@ -1,5 +1,8 @@
 """Scenarios: loading, overrides, and clear errors."""
 
+import copy
+import re
+
 import pytest
 
 from geodex_drake.scenario import (LoadScenario, OverridesFromAssignments, ScenarioNames,
@@ -12,7 +15,7 @@ def test_every_scenario_loads_with_its_grasp():
     for name in names:
         scenario = LoadScenario(scenario_name=name)
         assert scenario.name == name and scenario.duration > 0
-        assert scenario.planner.fingers == scenario.grasp.fingers
+        assert scenario.planner.fingers == []  # unset: the station uses grasp.fingers
         assert len(scenario.grasp.contact_points) == len(scenario.grasp.fingers)
 
 
@@ -38,10 +41,47 @@ def test_overrides_from_yaml_dict_and_assignments():
     ("wrench_grasp", "{feedback: telepathy}", r"feedback must be one of .* got 'telepathy'"),
     ("wrench_grasp", "{duration: -1}", r"duration must be > 0, got -1"),
     ("wrench_grasp", "{hand_gains: {p: -5.0}}", r"hand_gains.p must be >= 0, got -5.0"),
+    ("wrench_grasp", "{planner: {solver: socp, objective: min_norm}}",
+     r"ForcePlannerParams.objective='min_norm' is not supported with solver='socp'"),
+    ("wrench_grasp", "{planner: {solver: socp, edges: 8}}",
+     r"ForcePlannerParams.edges=8 is not supported with solver='socp'"),
+    ("cube_pivot", "{planner: {solver: socp}}",
+     r"ForcePlannerParams.solver='socp' is not supported with a trajectory"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):
         LoadScenario(scenario_name=name, overrides=overrides)
+
+
+def test_check_changes_nothing():
+    scenario = LoadScenario(scenario_name="sphere_pinch",
+                            overrides={"admittance": {"fingers": ["index", "thumb"]}})
+    before = copy.deepcopy(scenario)
+    scenario.check()
+    for key in ("grasp", "estimator", "planner", "admittance", "pivot", "arm_motion"):
+        assert getattr(scenario, key) == getattr(before, key)
+    assert scenario.admittance.fingers == ["index", "thumb"] and scenario.planner.fingers == []
+
+
+@pytest.mark.parametrize("key", ["estimator", "planner", "admittance"])
+def test_system_fingers_other_than_the_grasps_are_refused(key):
+    with pytest.raises(ValueError, match=re.escape(
+            f"{key}.fingers=['thumb'] differs from grasp.fingers=['thumb', 'index', "
+            f"'middle']; leave {key}.fingers unset")):
+        LoadScenario(scenario_name="wrench_grasp", overrides={key: {"fingers": ["thumb"]}})
+    with pytest.raises(ValueError, match=f"{key}.fingers=.*'ring'.* differs from grasp"):
+        LoadScenario(scenario_name="wrench_grasp",
+                     overrides={key: {"fingers": ["thumb", "index", "middle", "ring"]}})
+    scenario = LoadScenario(scenario_name="wrench_grasp",
+                            overrides={key: {"fingers": ["middle", "index", "thumb"]}})
+    assert getattr(scenario, key).fingers == ["middle", "index", "thumb"]
+
+
+def test_the_socp_loads_where_it_plans_everything_set():
+    scenario = LoadScenario(scenario_name="wrench_grasp", overrides={"planner": {"solver": "socp"}})
+    assert (scenario.planner.solver, scenario.planner.edges) == ("socp", None)
+    scenario = LoadScenario(scenario_name="cube_pivot", overrides={"planner": {"edges": 8}})
+    assert scenario.planner.planner_options()["edges"] == 8
 
 
 def test_bad_assignment():
