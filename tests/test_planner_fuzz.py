@@ -112,10 +112,14 @@ class Reference:
 
     def highs(self):
         """HiGHS on min cost.f s.t. A^T f + g = the unbalanced wrench (zero without a
-        torque tolerance), C f - reach >= d: (status, optimum)."""
-        result = linprog(self.cost, A_ub=-self.C, b_ub=-(self.d + self.reach(self.C)),
-                         A_eq=self.A_T, b_eq=self.unbalanced - self.g, bounds=[(None, None)] * len(self.cost),
-                         method="highs")
+        torque tolerance), C f - reach >= d: (status, optimum). Its dual simplex first,
+        its interior-point method where that reports numerical trouble (status 4)."""
+        for method in ("highs-ds", "highs-ipm"):
+            result = linprog(self.cost, A_ub=-self.C, b_ub=-(self.d + self.reach(self.C)),
+                             A_eq=self.A_T, b_eq=self.unbalanced - self.g,
+                             bounds=[(None, None)] * len(self.cost), method=method)
+            if result.status in (0, 2):
+                break
         return result.status, result.fun
 
     def violations(self, forces) -> list[str]:
