@@ -16,13 +16,11 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from geodex_drake.systems.admittance import AdmittanceController, AdmittanceParams
 from geodex_drake.systems.body_pose import BodyPoseSelector
-from geodex_drake.systems.common import ObjectParams
+from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlanner, ForcePlannerParams, PlannedContacts
 from geodex_drake.systems.tactile_sensor import (AddTactileRandomSources, TactileSensorModel,
                                                  TactileSensorParams)
-
-FEEDBACK = ("estimated", "raw")
 
 
 @dc.dataclass

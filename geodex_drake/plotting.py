@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from geodex_drake.models.taxels import FINGERS
+from geodex_drake.systems.common import FEEDBACK
 
 # The same colours as the Meshcat arrows (geodex_drake.visualization.ARROW_STYLES).
 COLORS = {"desired": (0.10, 0.60, 0.20), "estimated": (0.15, 0.35, 0.95),
           "raw": (0.80, 0.10, 0.80), "true": (0.05, 0.05, 0.05)}
-_FEEDBACK = ("estimated", "raw")
 _PLANNED = 1e-6  # [N] a desired force above this is a plan
 
 
@@ -65,8 +65,8 @@ def _check_result(result, fingers):
             raise ValueError(f"result.{name} must have shape ({len(times)}, {len(FINGERS)}, 3) "
                              f"(time, finger, xyz), got {value.shape}")
         arrays[name] = value
-    if result.feedback not in _FEEDBACK:
-        raise ValueError(f"result.feedback must be one of {_FEEDBACK}, got {result.feedback!r}")
+    if result.feedback not in FEEDBACK:
+        raise ValueError(f"result.feedback must be one of {FEEDBACK}, got {result.feedback!r}")
     fingers = list(result.fingers if fingers is None else fingers)
     unknown = [f for f in fingers if f not in FINGERS]
     if not fingers or unknown or len(set(fingers)) != len(fingers):

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geodex_drake.control import FEEDBACK
+from geodex_drake.systems.common import FEEDBACK
 
 # Table III (hardware): success rates; Table II: planning times [s] (SOCP, geometric).
 PAPER_SUCCESS = {("wrench_grasp", "estimated"): "80%", ("wrench_grasp", "raw"): "20%",

@@ -19,10 +19,9 @@ from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from geodex_drake._paths import diagrams_dir
-from geodex_drake.control import FEEDBACK
 from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.systems.admittance import AdmittanceParams
-from geodex_drake.systems.common import ObjectParams
+from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
 from geodex_drake.systems.tactile_sensor import TactileSensorParams

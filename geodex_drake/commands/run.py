@@ -4,7 +4,7 @@ the recording, the plot and the metrics on request."""
 import json
 from pathlib import Path
 
-from geodex_drake.control import FEEDBACK
+from geodex_drake.systems.common import FEEDBACK
 from geodex_drake.experiment import FormatSummary, RunExperiment
 from geodex_drake.scenario import LoadScenario, OverridesFromAssignments
 

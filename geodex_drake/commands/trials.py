@@ -5,7 +5,7 @@ streams the records to --json, resuming from it. See geodex_drake.trials."""
 
 import sys
 
-from geodex_drake.control import FEEDBACK
+from geodex_drake.systems.common import FEEDBACK
 from geodex_drake.scenario import OverridesFromAssignments
 from geodex_drake.trials import BACKENDS, format_summary, run_trials
 

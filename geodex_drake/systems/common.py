@@ -1,5 +1,5 @@
 """What the GeoDEx LeafSystems share: the object's parameters, finger order,
-status codes, and turning port values into a geometry ContactSet.
+status codes, the feedback signals, and turning port values into a geometry ContactSet.
 
 Port conventions (all systems): vectors stacked per finger in the order of
 `FINGERS` (thumb, index, middle, ring), then the extrinsic contacts; positions
@@ -17,6 +17,10 @@ from pydrake.math import RigidTransform
 
 from geodex_drake.geometry import ContactSet
 from geodex_drake.models.taxels import FINGERS
+
+# The force fed back to the admittance controller: the estimator's output or the raw
+# readings along the measured normals (a ForceEstimator with method "raw").
+FEEDBACK = ("estimated", "raw")
 
 
 class Status(enum.IntEnum):
