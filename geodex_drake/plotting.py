@@ -27,7 +27,7 @@ import numpy as np
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import FEEDBACK
 
-# The same colours as the Meshcat arrows (geodex_drake.visualization.ARROW_STYLES).
+# The same colours as the Meshcat arrows (systems.force_visualizer.ARROW_STYLES).
 COLORS = {"desired": (0.10, 0.60, 0.20), "estimated": (0.15, 0.35, 0.95),
           "raw": (0.80, 0.10, 0.80), "true": (0.05, 0.05, 0.05)}
 _PLANNED = 1e-6  # [N] a desired force above this is a plan

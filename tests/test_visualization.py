@@ -13,9 +13,9 @@ from pydrake.systems.framework import DiagramBuilder
 
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.models.taxels import TaxelLayout
-from geodex_drake.visualization import (ARROW_STYLES, ArrowPose, FindChromium, ForceVisualizer,
-                                        ForceVisualizerParams, ScreenshotHtml, TaxelColors,
-                                        TaxelLevels, WriteStaticHtml)
+from geodex_drake.systems.force_visualizer import (ARROW_STYLES, ArrowPose, ForceVisualizer,
+                                                   ForceVisualizerParams, TaxelColors, TaxelLevels)
+from geodex_drake.visualization import FindChromium, ScreenshotHtml, WriteStaticHtml
 
 
 class RecordingMeshcat:
