@@ -1,6 +1,6 @@
 """The ``geodex-drake`` command line.
 
-Each subcommand lives in the module that owns it and defines
+Each subcommand is a module of geodex_drake.commands that defines
 ``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches.
 """
 
@@ -12,8 +12,8 @@ _SUBCOMMANDS = {
     "run": ("geodex_drake.commands.run", "simulate a scenario (an experiment of the paper)"),
     "scenarios": ("geodex_drake.commands.scenarios", "list the scenarios"),
     "trials": ("geodex_drake.commands.trials", "repeated trials: success rates (Table III)"),
-    "bench": ("geodex_drake.bench", "benchmarks with JSON output"),
-    "show-model": ("geodex_drake.models.show",
+    "bench": ("geodex_drake.commands.bench", "benchmarks with JSON output"),
+    "show-model": ("geodex_drake.commands.show_model",
                    "write a Meshcat picture of the hand on the arm over the table"),
 }
 

@@ -25,10 +25,9 @@ import numpy as np
 
 from geodex_drake.systems.common import FEEDBACK
 
-# Table III (hardware): success rates; Table II: planning times [s] (SOCP, geometric).
+# Table III (hardware): success rates. Table II is geodex_drake.bench.PAPER_TABLE2.
 PAPER_SUCCESS = {("wrench_grasp", "estimated"): "80%", ("wrench_grasp", "raw"): "20%",
                  ("cylinder_grasp", "estimated"): "60%", ("cylinder_grasp", "raw"): "0%"}
-PAPER_PLANNING = {100: (4.81, 0.31), 300: (13.36, 0.97)}
 NOISE_LEVELS = (0.0, 0.1, 0.25, 0.5)  # [N] the sensor's standard deviation, estimators
 
 
@@ -150,11 +149,11 @@ def table_ii_rows(steps=(100, 300), repeats: int = 3) -> list[dict]:
     rows = []
     for count in steps:
         positions, normals = moving_grasp_arrays(count)
-        medians, _ = bench._interleaved(
+        medians, _ = bench.interleaved(
             {"socp": lambda: bench.time_socp(positions, normals, planner),
              "geometric": lambda: bench.time_geometric(positions, normals)}, repeats)
         socp, geometric = medians["socp"], medians["geometric"]
-        paper = PAPER_PLANNING.get(count, (None, None))
+        paper = bench.PAPER_TABLE2.get(count, (None, None))
         rows.append({"steps": count, "SOCP [s]": f"{socp:.4f}",
                      "geometric [s]": f"{geometric:.5f}", "speed-up": f"{socp / geometric:.0f}x",
                      "paper SOCP [s]": paper[0] if paper[0] is not None else "-",

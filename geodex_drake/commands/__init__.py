@@ -1,1 +1,1 @@
-"""The experiment subcommands of the geodex-drake command line."""
+"""The subcommands of the geodex-drake command line (geodex_drake.cli dispatches to them)."""

@@ -1,10 +1,9 @@
-"""``geodex-drake show-model``: writes a Meshcat picture (a standalone HTML file) of the
-Allegro hand on the FR3 arm over the table, with one of the paper's objects on the table.
+"""A Meshcat picture (a standalone HTML file) of the Allegro hand on the FR3 arm over the
+table, with one of the paper's objects on the table (``geodex-drake show-model``).
 
 Works headless: Drake's Meshcat serves on localhost and nothing needs a display.
 """
 
-import argparse
 from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
@@ -12,7 +11,7 @@ from pydrake.multibody.parsing import Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from geodex_drake.models.catalog import OBJECTS, ConfigurePackageMap, LoadDirectives
+from geodex_drake.models.catalog import ConfigurePackageMap, LoadDirectives
 
 SCENE = "fr3_allegro_table"
 # p_WC and p_WT: in front of the table, to the +y side (the palm faces +y at the home pose).
@@ -49,16 +48,3 @@ def WriteSceneHtml(filename, *, object_name: str = "wrench") -> Path:
     meshcat.SetCameraPose(CAMERA_POSITION, CAMERA_TARGET)
     path.write_text(meshcat.StaticHtml())
     return path
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--html", metavar="FILE", default="geodex_scene.html",
-                        help="the HTML file to write (default: %(default)s)")
-    parser.add_argument("--object", metavar="NAME", default="wrench", choices=OBJECTS,
-                        help="object on the table: %(choices)s (default: %(default)s)")
-
-
-def run(args) -> int:
-    path = WriteSceneHtml(args.html, object_name=args.object)
-    print(f"wrote {path}")
-    return 0

@@ -1,0 +1,86 @@
+"""``geodex-drake bench planning|sim``: the benchmarks of geodex_drake.bench, as a table
+for people and, with --json, the figures for machines."""
+
+import json
+
+from geodex_drake.bench import PAPER_TABLE2, time_planning, time_simulation
+
+
+def add_arguments(parser) -> None:
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
+    planning = sub.add_parser("planning", help="SOCP vs geometric planning (paper Table II)")
+    planning.add_argument("--steps", type=int, nargs="+", default=[100, 300],
+                          help="trajectory lengths to time (default: 100 300)")
+    planning.add_argument("--repeats", type=int, default=5,
+                          help="interleaved repeats per method; the median is reported")
+    planning.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
+    planning.add_argument("--scaling-contacts", type=int, nargs="*",
+                          default=[2, 3, 4, 5, 6, 8, 12, 16],
+                          help="contact counts of the scaling table, at 300 steps "
+                               "(default: 2 3 4 5 6 8 12 16; none to skip)")
+    planning.add_argument("--scaling-steps", type=int, nargs="*", default=[100, 300, 1000, 3000],
+                          help="step counts of the scaling table, 3 contacts "
+                               "(default: 100 300 1000 3000; none to skip)")
+    sim = sub.add_parser("sim", help="simulation speed of a scenario, split by system")
+    sim.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
+    sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    sim.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
+
+
+def run(args) -> int:
+    if args.benchmark == "planning":
+        report = time_planning(steps=args.steps, repeats=args.repeats,
+                               scaling_contacts=args.scaling_contacts,
+                               scaling_steps=args.scaling_steps)
+        _print_planning(report)
+    else:
+        report = time_simulation(args.scenario, duration=args.duration)
+        _print_simulation(report)
+    if args.json:
+        with open(args.json, "w") as file:
+            json.dump(report, file, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _print_simulation(report) -> None:
+    print(f"{report['scenario']}: {report['duration_s']:.1f} s simulated in "
+          f"{report['wall_s']:.1f} s = {report['real_time_factor']:.2f}x real time "
+          f"(drake {report['drake']})")
+    print("share of the wall time (profiled run):")
+    for name, share in sorted(report["share"].items(), key=lambda item: -item[1]):
+        print(f"  {name:<24} {100 * share:5.1f} %")
+
+
+def _print_planning(report) -> None:
+    print(f"Table II: replanning a 3-finger grasp along a moving contact configuration "
+          f"(median of {report['repeats']}, drake {report['drake']})")
+    print(f"{'steps':>6} {'SOCP':>10} {'geometric':>10} {'speed-up':>9} {'list':>10} "
+          f"{'speed-up':>9} {'per-step':>10} {'speed-up':>9}   {'paper: SOCP / geometric':>24}")
+    for steps, row in report["steps"].items():
+        paper = PAPER_TABLE2.get(int(steps))
+        paper_text = f"{paper[0]:.2f} s / {paper[1]:.2f} s" if paper else "-"
+        print(f"{steps:>6} {row['socp_s']:>8.4f} s {row['geometric_s']:>8.5f} s "
+              f"{row['ratio']:>8.1f}x {row['geometric_list_s']:>8.4f} s {row['ratio_list']:>8.1f}x "
+              f"{row['geometric_per_step_s']:>8.4f} s "
+              f"{row['ratio_per_step']:>8.1f}x   {paper_text:>24}")
+    print("SOCP: Drake MathematicalProgram + Clarabel, rebuilt every step. geometric: the "
+          "trajectory planner\n(plan_trajectory_arrays: all steps at once, warm starts checked "
+          "in batch, plans as arrays);\nlist: plan_trajectory (a list of Plans); per-step: "
+          "plan_forces in a loop.")
+    print(f"estimator (eq. 5, precomputed per contact configuration): "
+          f"{report['estimator_us']:.2f} us a call; "
+          f"{report['estimator_with_setup_us']:.1f} us with the set-up")
+    scaling = report.get("scaling", {})
+    for title, key in (("contacts (300 steps)", "contacts_at_300_steps"),
+                       ("steps (3 contacts)", "steps_with_3_contacts")):
+        rows = scaling.get(key)
+        if not rows:
+            continue
+        print(f"scaling in {title}:")
+        print(f"{'contacts':>9} {'steps':>6} {'SOCP':>10} {'geometric':>10} {'us/step':>8} "
+              f"{'speed-up':>9}")
+        for row in rows.values():
+            print(f"{row['contacts']:>9} {row['steps']:>6} {row['socp_s']:>8.4f} s "
+                  f"{row['geometric_s']:>8.5f} s {row['geometric_us_per_step']:>8.2f} "
+                  f"{row['ratio']:>8.1f}x")
