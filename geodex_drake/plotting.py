@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geodex_drake.models.taxels import FINGERS
+from geodex_drake.models.taxels import FINGERS, check_fingers
 from geodex_drake.systems.common import FEEDBACK
 
 # The same colours as the Meshcat arrows (systems.force_visualizer.ARROW_STYLES).
@@ -67,10 +67,8 @@ def _check_result(result, fingers):
         arrays[name] = value
     if result.feedback not in FEEDBACK:
         raise ValueError(f"result.feedback must be one of {FEEDBACK}, got {result.feedback!r}")
-    fingers = list(result.fingers if fingers is None else fingers)
-    unknown = [f for f in fingers if f not in FINGERS]
-    if not fingers or unknown or len(set(fingers)) != len(fingers):
-        raise ValueError(f"fingers must be distinct names from {FINGERS}, got {fingers!r}")
+    fingers = (check_fingers(result.fingers, name="result.fingers") if fingers is None
+               else check_fingers(fingers))
     angles = {}
     for name in ("object_angle_deg", "object_angle_reference_deg"):
         value = getattr(result, name, None)
@@ -80,7 +78,7 @@ def _check_result(result, fingers):
                 raise ValueError(f"result.{name} must have shape {times.shape}, got "
                                  f"{value.shape}")
         angles[name] = value
-    return times, arrays, sorted(fingers, key=FINGERS.index), angles
+    return times, arrays, fingers, angles
 
 
 def _format_metric(name, value) -> str:

@@ -14,6 +14,7 @@ from geodex_drake.models import FINGERS, ConfigurePackageMap, TaxelLayout, model
 from geodex_drake.models.taxels import (
     TAXEL_FILE,
     capsule_distance_and_normal,
+    check_fingers,
     generate_taxel_layout,
     taxel_layout_yaml,
 )
@@ -39,6 +40,15 @@ def test_load_gives_42_taxels_in_each_fingertip_frame(layout):
 def test_unknown_finger_raises_naming_it(layout):
     with pytest.raises(ValueError, match=r"'pinky'.*thumb, index, middle, ring"):
         layout.frame_name("pinky")
+
+
+def test_check_fingers_orders_them_and_names_the_argument_and_value():
+    assert check_fingers(["ring", "thumb"]) == ("thumb", "ring")
+    assert check_fingers(FINGERS) == FINGERS
+    for bad in ([], ["index", "index"], ["pinky"], "index", None, [1]):
+        with pytest.raises(ValueError, match=re.escape(
+                f"grasp.fingers must be distinct names from {FINGERS}, got {bad!r}")):
+            check_fingers(bad, name="grasp.fingers")
 
 
 def test_normals_are_unit_outward_and_taxels_on_the_surface(layout):

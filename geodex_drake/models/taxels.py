@@ -31,6 +31,19 @@ from geodex_drake._paths import models_dir
 
 FINGERS = ("thumb", "index", "middle", "ring")
 FINGERTIP_FRAMES = {finger: f"{finger}_tip" for finger in FINGERS}
+
+
+def check_fingers(fingers, *, name: str = "fingers") -> tuple[str, ...]:
+    """``fingers``, one or more distinct names from FINGERS, as a tuple in FINGERS order;
+    else a ValueError naming the argument (``name``) and its value."""
+    try:
+        given = () if isinstance(fingers, str) else tuple(fingers)
+    except TypeError:  # not iterable
+        given = ()
+    if (not given or any(not isinstance(f, str) or f not in FINGERS for f in given)
+            or len(set(given)) != len(given)):
+        raise ValueError(f"{name} must be distinct names from {FINGERS}, got {fingers!r}")
+    return tuple(f for f in FINGERS if f in given)
 TAXEL_FILE = "allegro/tactile_fingertip_taxels.yaml"
 
 TIP_RADIUS = 0.012  # [m] the standard Allegro tip-sphere radius (robot_facts.md 2.6)

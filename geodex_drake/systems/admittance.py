@@ -87,7 +87,8 @@ class AdmittanceController(LeafSystem):
         if not np.isfinite(params.closing_force) or params.closing_force < 0:
             raise ValueError(f"AdmittanceParams.closing_force must be >= 0, got "
                              f"{params.closing_force!r}")
-        self._params = dc.replace(params, fingers=check_fingers(params.fingers))
+        self._params = dc.replace(params, fingers=check_fingers(
+            params.fingers, name="AdmittanceParams.fingers"))
         self._plant = plant
         hand = (hand_model_instance if hand_model_instance is not None
                 else plant.GetModelInstanceByName("allegro_hand"))

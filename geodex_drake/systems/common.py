@@ -16,7 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 
 from geodex_drake.geometry import ContactSet
-from geodex_drake.models.taxels import FINGERS
+from geodex_drake.models.taxels import FINGERS, check_fingers  # noqa: F401 (the systems use it)
 
 # The force fed back to the admittance controller: the estimator's output or the raw
 # readings along the measured normals (a ForceEstimator with method "raw").
@@ -67,15 +67,6 @@ class ObjectParams:
         if not np.isfinite(self.torque_tolerance) or self.torque_tolerance < 0:
             raise ValueError(f"ObjectParams.torque_tolerance must be >= 0, got "
                              f"{self.torque_tolerance!r}")
-
-
-def check_fingers(fingers) -> tuple[str, ...]:
-    """The fingers a system uses, a subset of FINGERS in their order."""
-    fingers = tuple(fingers)
-    unknown = [f for f in fingers if f not in FINGERS]
-    if unknown or len(set(fingers)) != len(fingers) or not fingers:
-        raise ValueError(f"fingers must be distinct names from {FINGERS}, got {list(fingers)!r}")
-    return tuple(f for f in FINGERS if f in fingers)
 
 
 def check_positive(owner: str, **values) -> None:

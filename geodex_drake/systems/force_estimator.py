@@ -75,7 +75,8 @@ class ForceEstimator(ContactInputs, LeafSystem):
         object_params.check()
         if int(num_extrinsic) != num_extrinsic or num_extrinsic < 0:
             raise ValueError(f"num_extrinsic must be an integer >= 0, got {num_extrinsic!r}")
-        self._params = dc.replace(params, fingers=check_fingers(params.fingers))
+        self._params = dc.replace(params, fingers=check_fingers(
+            params.fingers, name="ForceEstimatorParams.fingers"))
         self._object = dc.replace(object_params)
         n = len(FINGERS)
         self._finger_forces = self.DeclareVectorInputPort("finger_forces", n)

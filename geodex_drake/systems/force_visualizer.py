@@ -45,7 +45,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem
 
-from geodex_drake.models.taxels import FINGERS, TaxelLayout
+from geodex_drake.models.taxels import FINGERS, TaxelLayout, check_fingers
 
 FORCE_KINDS = ("desired", "estimated", "raw", "true")
 
@@ -226,8 +226,10 @@ class ForceVisualizer(LeafSystem):
         self._p = params
         self._meshcat = meshcat
         self._prefix = params.prefix.rstrip("/")
-        sensor_fingers = tuple(sensor_fingers)
-        grasp_fingers = sensor_fingers if grasp_fingers is None else tuple(grasp_fingers)
+        check_fingers(sensor_fingers, name="sensor_fingers")
+        sensor_fingers = tuple(sensor_fingers)  # the order of the sensor's ports
+        grasp_fingers = (sensor_fingers if grasp_fingers is None
+                         else check_fingers(grasp_fingers, name="grasp_fingers"))
         if not set(grasp_fingers) <= set(sensor_fingers):
             raise ValueError(f"grasp_fingers {grasp_fingers} must be among the sensor's "
                              f"fingers {sensor_fingers}")

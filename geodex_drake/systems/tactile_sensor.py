@@ -18,7 +18,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 from pydrake.systems.primitives import RandomSource
 
-from geodex_drake.models.taxels import FINGERS, TaxelLayout
+from geodex_drake.models.taxels import FINGERS, TaxelLayout, check_fingers
 from geodex_drake.sensing.error_model import (
     NUM_DRAWS_PER_TAXEL,
     ErrorModelSettings,
@@ -211,10 +211,8 @@ class TactileSensorModel(LeafSystem):
                              f"fingertip has {TAXELS_PER_FINGER}")
         layout.validate()
         self._layout = layout
-        fingers = tuple(fingers)
-        if not fingers or len(set(fingers)) != len(fingers) or not set(fingers) <= set(FINGERS):
-            raise ValueError(f"fingers must be distinct names from {FINGERS}, got {fingers!r}")
-        self._fingers = fingers
+        check_fingers(fingers)
+        self._fingers = tuple(fingers)  # in the caller's order: the order of the ports
         if not plant.is_finalized():
             raise ValueError("TactileSensorModel needs a finalized MultibodyPlant")
         self._settings = ErrorModelSettings(
