@@ -24,8 +24,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, ScsSolver
 
-from geodex_drake.geometry import (ContactSet, FEPlane, PlanningError, TrustEllipsoid,
-                                   tangent_bases)
+from geodex_drake.geometry import ContactSet, FEPlane, TrustEllipsoid, tangent_bases
 
 SOLVERS = {"clarabel": ClarabelSolver, "scs": ScsSolver}
 
@@ -112,13 +111,3 @@ class SocpPlanner:
         return SocpPlan(status=status, solver=self._solver_name, forces=forces,
                         normals=normals, normal_extents=s, tangent_extents=tau)
 
-
-def plan_forces_socp(contacts: ContactSet, *, min_force: float = 0.5,
-                     max_force: float | None = None, confidence: float | None = None,
-                     solver: str = "clarabel") -> SocpPlan:
-    """The SOCP plan; raises PlanningError unless the solver found a solution."""
-    plan = SocpPlanner(solver).solve(contacts, min_force=min_force, max_force=max_force,
-                                     confidence=confidence)
-    if not plan.success:
-        raise PlanningError(f"the SOCP ({solver}) found no robust plan: {plan.status}")
-    return plan

@@ -3,9 +3,13 @@
 import numpy as np
 import pytest
 
-from geodex_drake.geometry import PlanningError, plan_forces, sampled_worst_margins
+from worst_margins import sampled_worst_margins
+
+from geodex_drake.geometry import PlanningError, plan_forces
 from geodex_drake.geometry.examples import SHAPES, moving_grasp, random_grasp
-from geodex_drake.socp import SocpPlanner, plan_forces_socp
+from geodex_drake.socp import SocpPlanner
+
+CLARABEL = SocpPlanner("clarabel")
 
 
 def assert_robustly_feasible(contacts, forces, min_force=0.5):
@@ -27,8 +31,8 @@ def test_both_plans_are_feasible_for_the_same_problem_on_random_grasps():
                     geometric = plan_forces(contacts)
                 except PlanningError:
                     continue
-                socp = plan_forces_socp(contacts)
-                assert socp.status == "kSolutionFound"
+                socp = CLARABEL.solve(contacts)
+                assert socp.success and socp.status == "kSolutionFound"
                 assert_robustly_feasible(contacts, geometric.forces)
                 assert_robustly_feasible(contacts, socp.forces)
                 # The SOCP's own (sufficient) tightening holds at its solution.
@@ -45,16 +49,17 @@ def test_both_plans_are_feasible_for_the_same_problem_on_random_grasps():
 
 
 def test_geometric_plan_is_cheaper_on_the_benchmark_trajectory():
-    ratios = [plan_forces(c).total_normal_force / plan_forces_socp(c).total_normal_force
+    ratios = [plan_forces(c).total_normal_force / CLARABEL.solve(c).total_normal_force
               for c in moving_grasp(20)]
     assert 0.8 < np.mean(ratios) < 1.0
 
 
 def test_scs_is_selectable_and_agrees_with_clarabel():
     contacts = moving_grasp(1)[0]
-    clarabel = plan_forces_socp(contacts, solver="clarabel")
-    scs = plan_forces_socp(contacts, solver="scs")
-    assert scs.solver == "scs" and scs.status == "kSolutionFound"
+    clarabel = CLARABEL.solve(contacts)
+    scs = SocpPlanner("scs").solve(contacts)
+    assert clarabel.solver == "clarabel" and scs.solver == "scs"
+    assert scs.status == "kSolutionFound"
     assert scs.total_normal_force == pytest.approx(clarabel.total_normal_force, rel=2e-3)
 
 
@@ -65,8 +70,6 @@ def test_infeasible_problem_reports_the_solver_status():
     with pytest.raises(ValueError, match="the SOCP found no plan"):
         plan.total_normal_force
     assert plan.status in ("kInfeasibleConstraints", "kInfeasibleOrUnbounded")
-    with pytest.raises(PlanningError, match="the SOCP .clarabel. found no robust plan"):
-        plan_forces_socp(contacts, max_force=20.0)
 
 
 def test_unknown_solver():

@@ -73,7 +73,8 @@ def test_a_taxel_sized_patch_loads_exactly_one_taxel(taxel):
     assert load.forces[taxel] == pytest.approx(expected, rel=1e-12)
     assert load.covered_areas[taxel] == pytest.approx(areas.sum(), rel=1e-12)
     # fully inside its patch and aligned with its normal on average: a small mismatch only
-    assert load.mismatch(LAYOUT)[taxel] == pytest.approx(
+    mismatch = load_mismatch(load.forces, load.covered_areas, load.load_normals, LAYOUT)
+    assert mismatch[taxel] == pytest.approx(
         1 - areas.sum() / LAYOUT.patch_areas[taxel], abs=0.02)
 
 

@@ -121,7 +121,8 @@ def test_patches_tile_the_sensing_surface(layout):
     counts = np.bincount(layout.nearest_taxel(points), minlength=42)
     estimate = counts / n * (cap_area + body_area)
     np.testing.assert_allclose(layout.patch_areas, estimate, rtol=0.05)
-    assert layout.patch_radii.min() > 0.002 and layout.patch_radii.max() < 0.006
+    radii = np.sqrt(layout.patch_areas / np.pi)  # of the disks with the patches' areas [m]
+    assert radii.min() > 0.002 and radii.max() < 0.006
 
 
 def _write_modified(tmp_path, pattern, replacement, count=1):

@@ -19,7 +19,6 @@ from geodex_drake.geometry.lp import LPResult, solve_lp
 from geodex_drake.geometry.planning import (OBJECTIVES, Plan, PlanningError, RobustProblem,
                                             build_problems, plan_forces)
 from geodex_drake.geometry.trajectory import TrajectoryPlan, plan_trajectory, plan_trajectory_arrays
-from geodex_drake.geometry.verify import sampled_worst_margins
 
 __all__ = [
     "FAMILIES", "METHODS", "OBJECTIVES",
@@ -28,6 +27,5 @@ __all__ = [
     "LinearEstimator", "Plan", "PlanningError", "RobustProblem", "TrajectoryPlan", "TrustEllipsoid",
     "build_problems", "confidence_scale", "coverage", "estimate_forces", "plan_forces", "plan_trajectory",
     "plan_trajectory_arrays",
-    "sampled_worst_margins",
     "skew", "solve_lp", "tangent_bases",
 ]

@@ -108,11 +108,6 @@ class TaxelLayout:
     def num_taxels(self) -> int:
         return len(self.positions)
 
-    @property
-    def patch_radii(self) -> np.ndarray:
-        """Radius of the disk with each taxel's patch area [m]."""
-        return np.sqrt(self.patch_areas / np.pi)
-
     def frame_name(self, finger: str) -> str:
         """The fingertip body (and frame) name of ``finger``, e.g. "index" -> "index_tip"."""
         try:

@@ -7,7 +7,7 @@ Each taxel i has four characteristics, drawn once per taxel from the paper's ran
   e_i      force error [N], signed    (paper 0.1-0.5 N; the sign is drawn too, +-1 evenly)
   sigma_i  noise standard deviation [N] (paper 0.01-0.03 N)
 and one update of the readings, from the ideal force f_i >= 0 on the taxel, its calibration
-mismatch m_i in [0, 1] (partial / off-axis contact, taxel_forces.TaxelLoad.mismatch), the
+mismatch m_i in [0, 1] (partial / off-axis contact, taxel_forces.load_mismatch), the
 hysteresis memory r_i (state), a standard normal draw z_i and the time step dt, is
 
   1. force error      x_i = f_i + sign(e_i) m_i min(f_i, |e_i|)

@@ -25,7 +25,7 @@ w_i = (1 - (d_i / radius)^2)^2, normalised to sum to 1 (the nearest taxel takes 
 taxel is that close): a smooth, compact stand-in for the pressure patch point contact lacks.
 
 Besides the forces, a ``TaxelLoad`` keeps how much of each patch the contact covers and the
-direction of the load on it; ``TaxelLoad.mismatch`` turns them into the partial-contact /
+direction of the load on it; ``load_mismatch`` turns them into the partial-contact /
 off-axis factor of the error model (error_model.py).
 """
 
@@ -60,18 +60,14 @@ class TaxelLoad:
         self.load_normals += other.load_normals
         return self
 
-    def mismatch(self, layout: TaxelLayout) -> np.ndarray:
-        """How far each loaded taxel is from its calibration condition (full, on-axis
-        contact), in [0, 1]: m_i = max(1 - c_i, 1 - cos(theta_i)), with coverage
-        c_i = min(1, covered_area_i / patch_area_i) and theta_i the angle between the taxel's
-        normal and the mean direction of the load on its patch. 0 for unloaded taxels. Works
-        on stacked loads too (arrays (..., N) and (..., N, 3))."""
-        return load_mismatch(self.forces, self.covered_areas, self.load_normals, layout)
-
 
 def load_mismatch(forces, covered_areas, load_normals, layout: TaxelLayout) -> np.ndarray:
-    """``TaxelLoad.mismatch`` on arrays forces (..., N), covered_areas (..., N) [m^2] and
-    load_normals (..., N, 3)."""
+    """How far each loaded taxel is from its calibration condition (full, on-axis contact),
+    in [0, 1], from a TaxelLoad's arrays forces (..., N) [N], covered_areas (..., N) [m^2]
+    and load_normals (..., N, 3) (stacked loads work too): m_i = max(1 - c_i,
+    1 - cos(theta_i)), with coverage c_i = min(1, covered_area_i / patch_area_i) and
+    theta_i the angle between the taxel's normal and the mean direction of the load on its
+    patch. 0 for unloaded taxels."""
     forces = np.asarray(forces, dtype=float)
     coverage = np.minimum(1.0, np.asarray(covered_areas, dtype=float) / layout.patch_areas)
     load_normals = np.asarray(load_normals, dtype=float)

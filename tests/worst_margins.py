@@ -1,6 +1,6 @@
-"""Checking a plan against the robust problem it claims to solve, by sampling.
+"""Test helper: checking a plan against the robust problem it claims to solve, by sampling.
 
-Used to hold the geometric planner and the SOCP baseline to the same standard:
+Used (tests/test_socp.py) to hold the geometric planner and the SOCP baseline to the same standard:
 every force of the trusted-measurement ellipsoid around the planned forces must
 lie in the circular friction cones (which contain the inscribed pyramids) and
 respect the minimum finger force.
