@@ -8,7 +8,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from geodex_drake import (AdmittanceController, AdmittanceParams, ForceEstimator,
                           ForceEstimatorParams, ForcePlanner, ForcePlannerParams)
-from geodex_drake.geometry import ContactSet, estimate_forces, plan_forces
+from geodex_drake.geometry import ContactSet, LinearEstimator, estimate_forces, plan_forces
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.systems.common import ObjectParams, Status
 from geodex_drake.systems.force_planner import PlannedContacts
@@ -55,6 +55,52 @@ def test_estimator_equals_the_geometry(method):
     np.testing.assert_allclose(forces[:3], expected, atol=1e-12)
     np.testing.assert_array_equal(forces[3], 0.0)  # the ring finger does not touch
     assert update.get_vector(1).value()[0] == Status.OK
+
+
+def test_estimator_builds_its_linear_map_once_per_contact_configuration(monkeypatch):
+    moved_P_O = P_O + [[0, 0, 0], [0, 0.002, 0.001], [0, 0, 0], [0, 0, 0]]
+    moved_P, N = world(points=moved_P_O)
+    moved = ContactSet(positions=moved_P[:3], normals=N[:3], friction=0.9, sigma=0.5, mass=0.3,
+                       com=X_WO @ np.array(OBJECT.com))
+    expected = {"first": estimate_forces(grasp_in_world(), READINGS[:3]),
+                "new readings": estimate_forces(grasp_in_world(), 2 * READINGS[:3]),
+                "moved": estimate_forces(moved, 2 * READINGS[:3])}
+    builds = []
+    build = LinearEstimator.build.__func__
+
+    def counting_build(cls, contacts, *args, **kwargs):
+        builds.append(contacts)
+        return build(cls, contacts, *args, **kwargs)
+
+    monkeypatch.setattr(LinearEstimator, "build", classmethod(counting_build))
+    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+
+    def estimate(context):  # (the discrete update is cached by Drake; estimate() is not)
+        forces, status = estimator.estimate(context)
+        assert status == Status.OK
+        return forces.reshape(-1, 3)[:3]
+
+    np.testing.assert_allclose(estimate(context), expected["first"], atol=1e-12)
+    np.testing.assert_allclose(estimate(context), expected["first"], atol=1e-12)
+    assert len(builds) == 1
+    # Other readings, the same contacts: the same map, a different estimate.
+    estimator.get_finger_forces_input_port().FixValue(context, 2 * READINGS)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+    np.testing.assert_allclose(update.reshape(-1, 3)[:3], expected["new readings"], atol=1e-12)
+    assert len(builds) == 1
+    # A contact point moves 2.2 mm: the map is rebuilt.
+    estimator.get_contact_points_input_port().FixValue(context, moved_P.ravel())
+    np.testing.assert_allclose(estimate(context), expected["moved"], atol=1e-12)
+    assert len(builds) == 2
+    # Another context with the old contacts gets the estimate of its own inputs (the cache
+    # is keyed on values, not on a context), at the price of a rebuild.
+    other = estimator.CreateDefaultContext()
+    fix_contacts(estimator, other)
+    estimator.get_finger_forces_input_port().FixValue(other, 2 * READINGS)
+    np.testing.assert_allclose(estimate(other), expected["new readings"], atol=1e-12)
+    assert len(builds) == 3
 
 
 def test_estimator_output_reads_its_state():

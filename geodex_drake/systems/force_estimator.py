@@ -6,7 +6,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from geodex_drake.geometry import DegenerateContactsError, LinearEstimator
+from geodex_drake.geometry import DegenerateContactsError, EstimatorCache
 from geodex_drake.geometry.estimation import METHODS
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
@@ -62,6 +62,11 @@ class ForceEstimator(ContactInputs, LeafSystem):
         ever harder against a zero estimate.
 
     The estimate is recomputed every `period` from the inputs and held in discrete state.
+    Its affine map (a LinearEstimator, K and b of f = K m + b) is precomputed per contact
+    configuration: an EstimatorCache rebuilds it only when the ContactSet made from the
+    inputs (positions, normals, COM, ...; not the readings) differs in value from the
+    last one. The cache is a memo keyed on those values, not state: the output is a
+    function of the inputs alone, whatever the context and the order of evaluation.
     """
 
     def __init__(self, *, params: ForceEstimatorParams, object_params: ObjectParams,
@@ -78,6 +83,8 @@ class ForceEstimator(ContactInputs, LeafSystem):
         self._params = dc.replace(params, fingers=check_fingers(
             params.fingers, name="ForceEstimatorParams.fingers"))
         self._object = dc.replace(object_params)
+        self._estimators = (None if self._params.method == "raw" else EstimatorCache(
+            self._params.method, extrinsic_weight=self._params.extrinsic_weight))
         n = len(FINGERS)
         self._finger_forces = self.DeclareVectorInputPort("finger_forces", n)
         self._declare_contact_inputs(int(num_extrinsic))
@@ -108,8 +115,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,
                                     **inputs)
         try:
-            estimator = LinearEstimator.build(contacts, self._params.method,
-                                              extrinsic_weight=self._params.extrinsic_weight)
+            estimator = self._estimators.estimator(contacts)
         except DegenerateContactsError:
             return raw, Status.DEGENERATE
         forces = estimator.estimate(readings[touching])
