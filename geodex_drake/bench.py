@@ -159,7 +159,7 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
     estimator's cost (time_estimator). Returns the figures as a dict (JSON-ready)."""
     from geodex_drake.socp import SocpPlanner  # imports pydrake
 
-    steps, scaling_contacts, scaling_steps = list(steps), list(scaling_contacts), list(scaling_steps)
+    steps = list(steps)
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
     if not steps or any(int(s) != s or s < 1 for s in steps):
