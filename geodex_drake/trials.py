@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geodex_drake.control import FEEDBACK
+from geodex_drake.systems.common import FEEDBACK
 
 CONTACT_SHIFT = 0.001  # [m] the largest shift of a contact point along each tangent
 ANGLE_PERIOD = 0.1  # [s] a pivot's angle is recorded this often

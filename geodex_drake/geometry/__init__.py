@@ -21,7 +21,6 @@ from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_tr
                                             plan_trajectory_arrays)
 from geodex_drake.geometry.problems import (OBJECTIVES, Plan, PlanningError, RobustProblem,
                                             RobustProblems)
-from geodex_drake.geometry.verify import sampled_worst_margins
 
 __all__ = [
     "FAMILIES", "METHODS", "OBJECTIVES",
@@ -30,6 +29,6 @@ __all__ = [
     "RobustProblems", "RowLayout", "TrajectoryPlan", "TrustEllipsoid",
     "check_basis", "confidence_scale", "contact_frames", "coverage", "estimate_forces",
     "fe_plane_groups", "plan_forces", "plan_trajectory", "plan_trajectory_arrays",
-    "same_contacts", "sampled_worst_margins",
+    "same_contacts",
     "skew", "solve_lp", "tangent_bases",
 ]
