@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateContactsError,
-                                   PlanningError, TrajectoryPlan, fe_plane_groups, plan_forces,
-                                   plan_trajectory, plan_trajectory_arrays)
+                                   PlanningError, TrajectoryPlan, plan_forces, plan_trajectory,
+                                   plan_trajectory_arrays)
+from geodex_drake.geometry.fe_plane import fe_plane_groups
 from geodex_drake.geometry.examples import (SHAPES, moving_grasp_arrays,
                                             moving_ring_grasp_arrays, surface_point)
 

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from geodex_drake.geometry import LPError, check_basis, solve_lp
+from geodex_drake.geometry import LPError, solve_lp
 from geodex_drake.geometry import lp as lp_module
+from geodex_drake.geometry.lp import check_basis
 
 
 def random_lp(rng, d, m, feasible=True):

@@ -9,26 +9,22 @@
 See ../shared/notes/paper_math.md for where this reading departs from the paper.
 """
 
-from geodex_drake.geometry.constraints import (FAMILIES, ConstraintSet, RowLayout,
-                                               contact_frames, tangent_bases)
+from geodex_drake.geometry.constraints import FAMILIES, ConstraintSet, tangent_bases
 from geodex_drake.geometry.contacts import ContactSet, ContactTrajectory, same_contacts, skew
 from geodex_drake.geometry.ellipsoid import TrustEllipsoid, confidence_scale, coverage
 from geodex_drake.geometry.estimation import (METHODS, EstimatorCache, LinearEstimator,
                                               estimate_forces)
-from geodex_drake.geometry.fe_plane import DegenerateContactsError, FEPlane, fe_plane_groups
-from geodex_drake.geometry.lp import LPError, LPResult, check_basis, solve_lp
+from geodex_drake.geometry.fe_plane import DegenerateContactsError, FEPlane
+from geodex_drake.geometry.lp import LPError, LPResult, solve_lp
 from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_trajectory,
                                             plan_trajectory_arrays)
-from geodex_drake.geometry.problems import (OBJECTIVES, Plan, PlanningError, RobustProblem,
-                                            RobustProblems)
+from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblem
 
 __all__ = [
     "FAMILIES", "METHODS", "OBJECTIVES",
     "ConstraintSet", "ContactSet", "ContactTrajectory", "DegenerateContactsError", "EstimatorCache",
     "FEPlane", "LPError", "LPResult", "LinearEstimator", "Plan", "PlanningError", "RobustProblem",
-    "RobustProblems", "RowLayout", "TrajectoryPlan", "TrustEllipsoid",
-    "check_basis", "confidence_scale", "contact_frames", "coverage", "estimate_forces",
-    "fe_plane_groups", "plan_forces", "plan_trajectory", "plan_trajectory_arrays",
-    "same_contacts",
-    "skew", "solve_lp", "tangent_bases",
+    "TrajectoryPlan", "TrustEllipsoid",
+    "confidence_scale", "coverage", "estimate_forces", "plan_forces", "plan_trajectory",
+    "plan_trajectory_arrays", "same_contacts", "skew", "solve_lp", "tangent_bases",
 ]
