@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
-from geodex_drake.models.taxels import FINGERTIP_FRAMES, TIP_RADIUS
+from geodex_drake.models.taxels import FINGERTIP_FRAMES, TIP_RADIUS, check_fingers
 
 
 class InverseKinematicsError(RuntimeError):
@@ -39,6 +39,7 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     """
     hand = (hand_model_instance if hand_model_instance is not None
             else plant.GetModelInstanceByName("allegro_hand"))
+    check_fingers(fingers)  # validates; the order pairs them with the contact points
     points = np.reshape(np.asarray(contact_points_O, dtype=float), (-1, 3))
     normals = np.reshape(np.asarray(contact_normals_O, dtype=float), (-1, 3))
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)

@@ -20,6 +20,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 
 from geodex_drake._paths import diagrams_dir
 from geodex_drake.models import PLANT_CONFIG
+from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimatorParams
@@ -167,6 +168,7 @@ class Scenario:
         if not self.duration > 0:
             raise ValueError(f"duration must be > 0, got {self.duration!r}")
         grasp = self.grasp
+        check_fingers(grasp.fingers, name="grasp.fingers")  # validates; the order stays
         if not (len(grasp.fingers) == len(grasp.contact_points) == len(grasp.contact_normals)):
             raise ValueError(f"grasp.fingers, grasp.contact_points and grasp.contact_normals "
                              f"must have one entry per finger, got {len(grasp.fingers)}, "

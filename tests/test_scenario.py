@@ -93,3 +93,11 @@ def test_missing_scenario_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="scenario file not found"):
         LoadScenario(scenario_name="wrench_grasp", filename=tmp_path / "none.yaml")
     assert scenario_file().name == "geodex.scenarios.yaml"
+
+
+@pytest.mark.parametrize("fingers", [["thumb", "pinky"], ["index", "index"], []])
+def test_bad_grasp_fingers_are_refused_naming_the_key(fingers):
+    scenario = LoadScenario(scenario_name="wrench_grasp")
+    scenario.grasp.fingers = fingers
+    with pytest.raises(ValueError, match="grasp.fingers"):
+        scenario.check()
