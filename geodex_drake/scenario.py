@@ -10,6 +10,7 @@ over the file's entry, e.g. from the command line's `--set planner.min_force=1.0
 
 
 import dataclasses as dc
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +24,52 @@ from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
-from geodex_drake.systems.force_estimator import ForceEstimatorParams
+from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
 from geodex_drake.systems.tactile_sensor import TactileSensorParams
 
 SCENARIO_FILE = "geodex.scenarios.yaml"
 # The Scenario fields whose systems drive the grasp's fingers (their `fingers` is derived).
 SYSTEMS_WITH_FINGERS = ("estimator", "planner", "admittance")
+SEED_LIMIT = 2 ** 32  # seeds are in [0, SEED_LIMIT): Drake's RandomGenerator takes 32 bits
+
+
+def check_seed(seed, name: str = "random_seed") -> None:
+    """Raises ValueError naming `name` unless `seed` is an integer in [0, 2**32)."""
+    if (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+            or not 0 <= seed < SEED_LIMIT):
+        raise ValueError(f"{name} must be an integer in [0, 2**32), got {seed!r}")
+
+
+def _check_number(name, value, *, low=0.0, high=math.inf, above=False, none=False) -> None:
+    """Raises ValueError naming `name` unless `value` is a finite number >= low (> low if
+    `above`) and <= high, or None if `none`."""
+    if value is None and none:
+        return
+    if (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            and (value > low if above else value >= low) and value <= high):
+        return
+    bounds = [f"{'>' if above else '>='} {low:g}"] if low > -math.inf else []
+    bounds += [f"<= {high:g}"] if high < math.inf else []
+    raise ValueError(f"{name} must be a finite number{' ' if bounds else ''}"
+                     f"{' and '.join(bounds)}{' or null' if none else ''}, got {value!r}")
+
+
+def _check_vectors(name, values, *, nonzero=False) -> None:
+    """Raises ValueError naming `name`[i] unless each of `values` is 3 finite numbers (not
+    all zero if `nonzero`)."""
+    for i, value in enumerate(values):
+        _check_vector(f"{name}[{i}]", value, nonzero=nonzero)
+
+
+def _check_vector(name, value, *, nonzero=False) -> None:
+    ok = (isinstance(value, (list, tuple)) and len(value) == 3
+          and all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+                  for v in value)
+          and (not nonzero or any(v != 0 for v in value)))
+    if not ok:
+        raise ValueError(f"{name} must be 3 finite numbers{' not all zero' if nonzero else ''}, "
+                         f"got {value!r}")
 
 
 @dc.dataclass
@@ -58,6 +98,23 @@ class GraspSpec:
     nominal_positions: dict[str, float] = dc.field(default_factory=dict)
     link_clearance: float | None = 0.002
 
+    def check(self) -> None:
+        """Raises ValueError naming a bad field (grasp.fingers: by models.taxels.check_fingers)."""
+        check_fingers(self.fingers, name="grasp.fingers")  # validates; the order stays
+        if not (len(self.fingers) == len(self.contact_points) == len(self.contact_normals)):
+            raise ValueError(f"grasp.fingers, grasp.contact_points and grasp.contact_normals "
+                             f"must have one entry per finger, got {len(self.fingers)}, "
+                             f"{len(self.contact_points)} and {len(self.contact_normals)}")
+        _check_vectors("grasp.contact_points", self.contact_points)
+        _check_vectors("grasp.contact_normals", self.contact_normals, nonzero=True)
+        _check_vector("grasp.hand_direction", self.hand_direction, nonzero=True)
+        _check_number("grasp.squeeze", self.squeeze)
+        _check_number("grasp.pad_alignment", self.pad_alignment, high=math.pi)
+        _check_number("grasp.hand_alignment", self.hand_alignment, high=math.pi)
+        _check_number("grasp.link_clearance", self.link_clearance, none=True)
+        for joint, position in self.nominal_positions.items():
+            _check_number(f"grasp.nominal_positions.{joint}", position, low=-math.inf)
+
 
 @dc.dataclass
 class ArmMotion:
@@ -66,6 +123,17 @@ class ArmMotion:
 
     times: list[float] = dc.field(default_factory=lambda: [0.0])
     offsets: list[list[float]] = dc.field(default_factory=lambda: [[0.0, 0.0, 0.0]])
+
+    def check(self) -> None:
+        if not self.times or len(self.times) != len(self.offsets):
+            raise ValueError(f"arm_motion.times and arm_motion.offsets must have the same "
+                             f"length (at least 1), got {len(self.times)} and "
+                             f"{len(self.offsets)}")
+        for i, time in enumerate(self.times):
+            _check_number(f"arm_motion.times[{i}]", time)
+        if any(b <= a for a, b in zip(self.times, self.times[1:])):
+            raise ValueError(f"arm_motion.times must increase, got {self.times!r}")
+        _check_vectors("arm_motion.offsets", self.offsets)
 
 
 @dc.dataclass
@@ -93,6 +161,21 @@ class PivotSpec:
     steps: int = 60
     waypoints: int = 8
     pad_alignment: float = 0.8
+
+    def check(self) -> None:
+        _check_vector("pivot.axis", self.axis, nonzero=True)
+        _check_vector("pivot.point", self.point)
+        _check_vectors("pivot.extrinsic_points", self.extrinsic_points)
+        _check_number("pivot.start_angle", self.start_angle, low=-math.inf)
+        _check_number("pivot.end_angle", self.end_angle, low=-math.inf)
+        if not (len(self.times) == 2 and 0 <= self.times[0] < self.times[1] < math.inf):
+            raise ValueError(f"pivot.times must be [start, end] with 0 <= start < end, got "
+                             f"{self.times!r}")
+        _check_number("pivot.arm_fraction", self.arm_fraction, high=1.0)
+        if self.steps < 2 or self.waypoints < 2:
+            raise ValueError(f"pivot.steps and pivot.waypoints must be >= 2, got "
+                             f"{self.steps!r} and {self.waypoints!r}")
+        _check_number("pivot.pad_alignment", self.pad_alignment, high=math.pi)
 
 
 @dc.dataclass
@@ -125,6 +208,19 @@ class MetricsSpec:
     min_lift_fraction: float = 0.8
     max_angle_rms: float = 2.0
     max_pivot_slip: float | None = 0.01
+
+    def check(self) -> None:
+        for name in ("convergence_time", "hold_start", "lift_end", "max_displacement",
+                     "lift_height", "max_angle_rms"):
+            _check_number(f"metrics.{name}", getattr(self, name))
+        for name in ("max_rotation", "max_pivot_slip"):
+            _check_number(f"metrics.{name}", getattr(self, name), none=True)
+        _check_number("metrics.min_lift_fraction", self.min_lift_fraction, above=True, high=1.0)
+        for name in ("convergence_time", "hold_start"):
+            if getattr(self, name) > self.lift_end:
+                raise ValueError(f"metrics.{name} ({getattr(self, name)!r}) must be <= "
+                                 f"metrics.lift_end ({self.lift_end!r}): its window would be "
+                                 f"empty")
 
 
 @dc.dataclass
@@ -162,47 +258,51 @@ class Scenario:
 
     def check(self) -> None:
         """Raises ValueError naming a field whose value cannot run, or two fields that
-        contradict each other. Changes nothing."""
+        contradict each other: every field is checked, each system's parameters by the
+        system's own check. Changes nothing."""
         if self.feedback not in FEEDBACK:
             raise ValueError(f"feedback must be one of {FEEDBACK}, got {self.feedback!r}")
-        if not self.duration > 0:
-            raise ValueError(f"duration must be > 0, got {self.duration!r}")
-        grasp = self.grasp
-        check_fingers(grasp.fingers, name="grasp.fingers")  # validates; the order stays
-        if not (len(grasp.fingers) == len(grasp.contact_points) == len(grasp.contact_normals)):
-            raise ValueError(f"grasp.fingers, grasp.contact_points and grasp.contact_normals "
-                             f"must have one entry per finger, got {len(grasp.fingers)}, "
-                             f"{len(grasp.contact_points)} and {len(grasp.contact_normals)}")
+        _check_number("duration", self.duration, above=True)
+        check_seed(self.random_seed)
+        _check_number("plant_config.time_step", self.plant_config.time_step)
+        self.grasp.check()
+        self.arm_motion.check()
         if self.pivot is not None:
-            pivot = self.pivot
-            if not (len(pivot.times) == 2 and pivot.times[0] < pivot.times[1]):
-                raise ValueError(f"pivot.times must be [start, end] with start < end, got "
-                                 f"{pivot.times!r}")
-            if not np.linalg.norm(pivot.axis) > 0:
-                raise ValueError(f"pivot.axis must be nonzero, got {pivot.axis!r}")
-            if not 0 <= pivot.arm_fraction <= 1:
-                raise ValueError(f"pivot.arm_fraction must be in [0, 1], got "
-                                 f"{pivot.arm_fraction!r}")
-            if pivot.steps < 2 or pivot.waypoints < 2:
-                raise ValueError(f"pivot.steps and pivot.waypoints must be >= 2, got "
-                                 f"{pivot.steps!r} and {pivot.waypoints!r}")
-        if len(self.arm_motion.times) != len(self.arm_motion.offsets):
-            raise ValueError("arm_motion.times and arm_motion.offsets must have the same length")
-        if self.pivot is not None and self.arm_motion != ArmMotion():
-            raise ValueError(f"arm_motion={self.arm_motion!r} is not used with a pivot (the "
-                             f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
-                             f"unset")
+            self.pivot.check()
+            if self.arm_motion != ArmMotion():
+                raise ValueError(f"arm_motion={self.arm_motion!r} is not used with a pivot (the "
+                                 f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
+                                 f"unset")
+        self.metrics.check()
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
-        self.planner.check(trajectory=self.pivot is not None)
+        _check_vector("camera_position", self.camera_position)
+        _check_vector("camera_target", self.camera_target)
         for key in SYSTEMS_WITH_FINGERS:
             fingers = getattr(self, key).fingers
-            if fingers and (len(fingers) != len(grasp.fingers)
-                            or set(fingers) != set(grasp.fingers)):
+            if fingers and (len(fingers) != len(self.grasp.fingers)
+                            or set(fingers) != set(self.grasp.fingers)):
                 raise ValueError(f"{key}.fingers={list(fingers)!r} differs from "
-                                 f"grasp.fingers={list(grasp.fingers)!r}; leave {key}.fingers "
-                                 f"unset: the station uses the grasp's fingers")
+                                 f"grasp.fingers={list(self.grasp.fingers)!r}; leave "
+                                 f"{key}.fingers unset: the station uses the grasp's fingers")
+        for key, check in self._system_checks():
+            try:
+                check()
+            except ValueError as error:
+                raise ValueError(f"{key}: {error}") from None
+
+    def _system_checks(self):
+        """(scenario field, its parameters' check) per system."""
+        fingers = list(self.grasp.fingers)
+        # ForceEstimatorParams has no check of its own: its constructor checks it (and
+        # needs no plant), so one is built and dropped.
+        yield "object_params", self.object_params.check
+        yield "tactile", self.tactile.validate
+        yield "estimator", lambda: ForceEstimator(
+            params=dc.replace(self.estimator, fingers=fingers), object_params=self.object_params)
+        yield "planner", lambda: self.planner.check(trajectory=self.pivot is not None)
+        yield "admittance", self.admittance.check
 
 
 def scenario_file() -> Path:
@@ -243,7 +343,10 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
             raise ValueError(f"scenario {scenario_name!r}: cannot set {key} = {value!r}: "
                              f"{error}") from None
     scenario.name = scenario_name
-    scenario.check()
+    try:
+        scenario.check()
+    except ValueError as error:
+        raise ValueError(f"scenario {scenario_name!r}: {error}") from None
     return scenario
 
 

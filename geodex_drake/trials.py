@@ -127,10 +127,12 @@ def make_specs(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
                overrides=None) -> list[TrialSpec]:
     """The n trials per feedback signal of a run: trial i has seed `seed + i` and the same
     perturbation for every feedback. Raises ValueError on a bad n, feedback or scenario."""
-    from geodex_drake.scenario import LoadScenario
+    from geodex_drake.scenario import LoadScenario, check_seed
 
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"n (--n) must be an integer >= 1, got {n!r}")
+    check_seed(seed, name="seed (--seed)")
+    check_seed(seed + n - 1, name=f"the last trial's seed, seed + n - 1 (--seed {seed}, --n {n})")
     feedbacks = list(feedbacks)
     if not feedbacks or any(f not in FEEDBACK for f in feedbacks):
         raise ValueError(f"feedbacks must be among {FEEDBACK}, got {feedbacks!r}")

@@ -38,6 +38,18 @@ class AdmittanceParams:
     compliance: float = 0.0005
     damping: float = 0.01
 
+    def check(self) -> None:
+        """Raises ValueError naming a field whose value the controller cannot use. (The
+        fingers are checked where the controller is built.)"""
+        check_positive("AdmittanceParams", period=self.period, stiffness=self.stiffness,
+                       max_joint_speed=self.max_joint_speed)
+        if self.law not in LAWS:
+            raise ValueError(f"AdmittanceParams.law must be one of {LAWS}, got {self.law!r}")
+        check_positive("AdmittanceParams", compliance=self.compliance, damping=self.damping)
+        if not np.isfinite(self.closing_force) or self.closing_force < 0:
+            raise ValueError(f"AdmittanceParams.closing_force must be >= 0, got "
+                             f"{self.closing_force!r}")
+
 
 class AdmittanceController(LeafSystem):
     """dq = K^-1 J(q)^T (f_des - f_obs), integrated in discrete state into the hand's
@@ -79,14 +91,7 @@ class AdmittanceController(LeafSystem):
     def __init__(self, plant, *, params: AdmittanceParams, hand_model_instance=None,
                  fingertip_frames: dict | None = None):
         super().__init__()
-        check_positive("AdmittanceParams", period=params.period, stiffness=params.stiffness,
-                       max_joint_speed=params.max_joint_speed)
-        if params.law not in LAWS:
-            raise ValueError(f"AdmittanceParams.law must be one of {LAWS}, got {params.law!r}")
-        check_positive("AdmittanceParams", compliance=params.compliance, damping=params.damping)
-        if not np.isfinite(params.closing_force) or params.closing_force < 0:
-            raise ValueError(f"AdmittanceParams.closing_force must be >= 0, got "
-                             f"{params.closing_force!r}")
+        params.check()
         self._params = dc.replace(params, fingers=check_fingers(
             params.fingers, name="AdmittanceParams.fingers"))
         self._plant = plant

@@ -7,7 +7,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from geodex_drake.geometry import (OBJECTIVES, DegenerateContactsError, PlanningError,
-                                   plan_forces, plan_trajectory)
+                                   confidence_scale, plan_forces, plan_trajectory)
+from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
@@ -56,12 +57,16 @@ class ForcePlannerParams:
                              f"{self.objective!r}")
         check_positive("ForcePlannerParams", period=self.period, sigma=self.sigma,
                        replan_distance=self.replan_distance, replan_angle=self.replan_angle)
-        if self.min_force < 0:
-            raise ValueError(f"ForcePlannerParams.min_force must be >= 0, got {self.min_force!r}")
         if self.edges is not None and (isinstance(self.edges, bool)
                                        or int(self.edges) != self.edges or self.edges < 3):
             raise ValueError(f"ForcePlannerParams.edges must be an integer >= 3 or None, got "
                              f"{self.edges!r}")
+        try:  # the geometry's own checks; their messages start with the argument's name
+            options = self.planner_options()
+            check_planner_arguments(options["min_force"], options["edges"], options["max_force"])
+            confidence_scale(self.confidence, len(FINGERS))
+        except ValueError as error:
+            raise ValueError(f"ForcePlannerParams.{error}") from None
         if self.objective == "max_margin" and self.max_force is None:
             raise ValueError("ForcePlannerParams.objective='max_margin' needs "
                              "ForcePlannerParams.max_force, got None")
