@@ -18,8 +18,19 @@ _SUBCOMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line, "geodex-drake COMMAND: error: ...", exit status 2 (argparse's
+    own, without the usage text: --help shows it). The subcommands' parsers are of this
+    class too (add_subparsers makes them of the parent's class)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(
+    """Runs the command line; bad input exits with status 2 and one line naming the
+    argument or the scenario key, and its value."""
+    parser = _Parser(
         prog="geodex-drake",
         description="GeoDEx tactile force estimation, planning and control in Drake.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -27,12 +38,12 @@ def main(argv=None) -> int:
         module = importlib.import_module(module_name)
         sub_parser = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(sub_parser)
-        sub_parser.set_defaults(run=module.run)
+        sub_parser.set_defaults(run=module.run, parser=sub_parser)
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
     except (ValueError, FileNotFoundError) as error:  # bad input: say what, no traceback
-        parser.exit(2, f"geodex-drake {args.command}: error: {error}\n")
+        args.parser.error(error)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 the contact forces of the GeoDEx loop as arrows at the fingertips and the taxel readings drawn
 on the fingertips.
 
+    meshcat = StartLocalMeshcat()   # listens on localhost only
     builder ... AddGeodexControl(...) -> systems
     visualizer = AddGeodexVisualization(builder, meshcat, plant, scene_graph, systems)
     meshcat.StartRecording(frames_per_second=50)   # optional; 1 / publish_period
@@ -16,13 +17,47 @@ The arrows and the taxels are drawn by geodex_drake.systems.force_visualizer.For
 from __future__ import annotations
 
 import dataclasses as dc
+import ipaddress
+import sys
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import (Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams,
+                              Role)
 
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.force_visualizer import ForceVisualizer, ForceVisualizerParams
+
+
+def StartLocalMeshcat(host: str = "localhost") -> Meshcat:
+    """Starts a Meshcat server that listens on `host` only, and returns it; the project starts
+    every Meshcat with this (the command line, the notebooks).
+
+    Drake's Meshcat and StartMeshcat listen on every interface by default (MeshcatParams().host
+    is "*"): anyone who can reach the machine could watch and change the scene. The default,
+    "localhost", serves this machine only (its browser, or an ssh tunnel to it). Any other
+    host (an address of this machine, or "*" for every interface) exposes the server, and a
+    warning on stderr says so. Raises ValueError naming `host` if Meshcat cannot listen there.
+    """
+    if not isinstance(host, str) or not host.strip():
+        raise ValueError(f"host must name the interface to listen on ('localhost', an address, "
+                         f"or '*' for every interface), got {host!r}")
+    try:
+        meshcat = Meshcat(MeshcatParams(host=host))
+    except RuntimeError as error:
+        raise ValueError(f"Meshcat cannot listen on host {host!r}: {error}") from None
+    if not _is_loopback(host):
+        sys.stderr.write(f"warning: Meshcat listens on {host!r} port {meshcat.port()}, not on "
+                         f"localhost only: anyone who can reach this machine there can see and "
+                         f"change the scene\n")
+    return meshcat
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a name
+        return host == "localhost"
 
 
 def AddGeodexVisualization(builder, meshcat, plant, scene_graph, systems, *,

@@ -25,7 +25,7 @@ def test_bench_rejects_bad_arguments():
     result = subprocess.run([sys.executable, "-m", "geodex_drake", "bench", "planning",
                              "--steps", "0"], capture_output=True, text=True, timeout=120)
     assert result.returncode != 0
-    assert "steps must be integers >= 1, got [0]" in result.stderr
+    assert "argument --steps: must be an integer >= 1, got '0'" in result.stderr
 
 
 def test_bench_sim_reports_the_real_time_factor_and_the_split(tmp_path):

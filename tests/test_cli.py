@@ -4,6 +4,10 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+from geodex_drake import cli
+
 
 def geodex(*arguments, timeout=300):
     return subprocess.run([sys.executable, "-m", "geodex_drake", *arguments],
@@ -55,3 +59,98 @@ def test_run_writes_the_recording_and_the_plot(tmp_path):
     assert result.returncode == 0, result.stderr
     assert html.stat().st_size > 100_000 and b"<html" in html.read_bytes()[:2000].lower()
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def _error(capsys, arguments):
+    """The exit status and stderr of the command line run in this process on bad input."""
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(arguments)
+    captured = capsys.readouterr()
+    assert captured.out == "", captured.out  # nothing ran
+    return exit_info.value.code, captured.err
+
+
+RUN = ["run", "wrench_grasp"]
+TRIALS = ["trials", "wrench_grasp", "--n", "2"]
+BAD_INPUT = [  # (arguments, what the one error line must name: the flag or key, its value)
+    (RUN + ["--seed", "-1"], ["--seed", "'-1'"]),
+    (RUN + ["--seed", "4294967296"], ["--seed", "'4294967296'"]),
+    (RUN + ["--seed", "three"], ["--seed", "'three'"]),
+    (RUN + ["--duration", "inf"], ["--duration", "'inf'"]),
+    (RUN + ["--duration", "nan"], ["--duration", "'nan'"]),
+    (RUN + ["--duration", "0"], ["--duration", "'0'"]),
+    (RUN + ["--feedback", "telepathy"], ["--feedback", "'telepathy'"]),
+    (RUN + ["--set", "random_seed=-1"], ["random_seed", "-1"]),
+    (RUN + ["--set", "duration=.inf"], ["duration", "inf"]),
+    (RUN + ["--set", "planner.edges=2"], ["planner", "edges", "2"]),
+    (RUN + ["--set", "planner.min_force=.nan"], ["planner", "min_force", "nan"]),
+    (RUN + ["--set", "planner.max_force=0.1"], ["planner", "max_force", "0.1"]),
+    (RUN + ["--set", "planner.confidence=1.5"], ["planner", "confidence", "1.5"]),
+    (RUN + ["--set", "estimator.period=0"], ["estimator", "period", "0"]),
+    (RUN + ["--set", "estimator.method=psychic"], ["estimator", "method", "'psychic'"]),
+    (RUN + ["--set", "admittance.stiffness=-1"], ["admittance", "stiffness", "-1"]),
+    (RUN + ["--set", "tactile.period=0"], ["tactile", "period", "0"]),
+    (RUN + ["--set", "object_params.mass=0"], ["object_params", "mass", "0"]),
+    (RUN + ["--set", "metrics.hold_start=-1"], ["metrics.hold_start", "-1"]),
+    (RUN + ["--set", "metrics.lift_end=.nan"], ["metrics.lift_end", "nan"]),
+    (RUN + ["--set", "metrics.convergence_time=7"], ["metrics.convergence_time", "7"]),
+    (RUN + ["--set", "metrics.min_lift_fraction=2"], ["metrics.min_lift_fraction", "2"]),
+    (RUN + ["--set", "grasp.squeeze=-0.001"], ["grasp.squeeze", "-0.001"]),
+    (RUN + ["--set", "grasp.contact_normals=[[0,0,0],[0,-1,0],[0,-1,0]]"],
+     ["grasp.contact_normals[0]", "[0.0, 0.0, 0.0]"]),
+    (RUN + ["--set", "arm_motion.times=[0,3,2,6,7]"], ["arm_motion.times", "[0.0, 3.0, 2.0"]),
+    (RUN + ["--set", "plant_config.time_step=-0.001"], ["plant_config.time_step", "-0.001"]),
+    (RUN + ["--plot", "{tmp}/missing/forces.png"], ["--plot", "{tmp}/missing does not exist"]),
+    (RUN + ["--html", "/sys/geodex.html"], ["--html", "/sys/geodex.html", "cannot write"]),
+    (RUN + ["--json", "{tmp}"], ["--json", "{tmp}", "is a folder"]),
+    (RUN + ["--feedback", "estimated", "raw", "--plot", "{tmp}/missing/forces.png"],
+     ["--plot", "{tmp}/missing/forces_estimated.png"]),
+    (RUN + ["--meshcat-host", "*"], ["--meshcat-host", "'*'", "needs --meshcat or --html"]),
+    (RUN + ["--meshcat", "--meshcat-host", "203.0.113.7"], ["--meshcat-host", "'203.0.113.7'"]),
+    (TRIALS[:-1] + ["0"], ["--n", "'0'"]),
+    (TRIALS + ["--workers", "0"], ["--workers", "'0'"]),
+    (TRIALS + ["--seed", "-1"], ["--seed", "'-1'"]),
+    (TRIALS + ["--seed", "4294967295"], ["--seed 4294967295", "--n 2", "4294967296"]),
+    (TRIALS + ["--duration=-inf"], ["--duration", "'-inf'"]),
+    (TRIALS + ["--set", "planner.edges=2.5"], ["planner", "edges", "2.5"]),
+    (TRIALS + ["--json", "{tmp}/missing/trials.json"], ["--json", "{tmp}/missing"]),
+    (TRIALS + ["--report", "/sys/geodex_report"], ["--report", "/sys/geodex_report"]),
+    (["bench", "planning", "--steps", "0"], ["--steps", "'0'"]),
+    (["bench", "planning", "--repeats", "0"], ["--repeats", "'0'"]),
+    (["bench", "planning", "--scaling-contacts", "1"], ["--scaling-contacts", "'1'"]),
+    (["bench", "planning", "--json", "{tmp}/missing/bench.json"], ["--json", "{tmp}/missing"]),
+    (["bench", "sim", "wrench_grasp", "--duration", "inf"], ["--duration", "'inf'"]),
+    (["show-model", "--html", "{tmp}/missing/scene.html"], ["--html", "{tmp}/missing"]),
+    (["show-model", "--object", "hammer"], ["--object", "'hammer'"]),
+]
+
+
+@pytest.mark.parametrize("arguments, names", BAD_INPUT,
+                         ids=[" ".join(arguments[1:]) for arguments, _ in BAD_INPUT])
+def test_bad_input_is_one_error_line_naming_it(arguments, names, capsys, tmp_path):
+    """Exit status 2 and one line, "geodex-drake COMMAND: error: ...", that names the flag
+    or the scenario key and its value, before anything runs; no traceback."""
+    fill = [text.replace("{tmp}", str(tmp_path)) for text in arguments]
+    code, err = _error(capsys, fill)
+    assert code == 2, err
+    assert err.endswith("\n") and err.count("\n") == 1, err  # one line
+    assert err.startswith(f"geodex-drake {fill[0]}") and ": error: " in err, err
+    for name in names:
+        assert name.replace("{tmp}", str(tmp_path)) in err, err
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []  # the output checks leave nothing behind
+
+
+def test_a_negative_seed_is_an_error_line_not_a_traceback():
+    """The command itself (a process), for the case that used to end in Drake's traceback."""
+    result = geodex("run", "wrench_grasp", "--seed", "-1", timeout=120)
+    assert result.returncode == 2
+    assert result.stderr == ("geodex-drake run: error: argument --seed: must be an integer in "
+                             "[0, 2**32), got '-1'\n")
+
+
+def test_an_exposed_meshcat_is_said_on_stderr(capsys, tmp_path):
+    html = tmp_path / "scene.html"
+    assert cli.main(["show-model", "--html", str(html), "--meshcat-host", "*"]) == 0
+    assert "warning: Meshcat listens on '*' port" in capsys.readouterr().err
+    assert html.stat().st_size > 10_000

@@ -106,9 +106,9 @@ def test_bad_arguments_are_clear_errors(capsys, tmp_path):
     other.write_text(json.dumps({"format": trials.FORMAT, "scenario": "wrench_grasp",
                                  "seed": 0, "overrides": {"duration": 1.0}, "feedback": {}}))
     for arguments, message in [
-            (("wrench_grasp", "--n", "0"), "--n) must be an integer >= 1, got 0"),
+            (("wrench_grasp", "--n", "0"), "argument --n: must be an integer >= 1, got '0'"),
             (("hammer_grasp", "--n", "2"), "unknown scenario 'hammer_grasp'"),
-            (("wrench_grasp", "--n", "2", "--workers", "0"), "--workers) must be an integer"),
+            (("wrench_grasp", "--n", "2", "--workers", "0"), "argument --workers: must be an"),
             (("wrench_grasp", "--n", "2", "--backend", "ray"), "invalid choice: 'ray'"),
             (("wrench_grasp", "--n", "2", "--scheduler", "tcp://x:1"), "needs backend 'dask'"),
             (("wrench_grasp", "--n", "2", "--json", str(other)), "holds trials of another run")]:

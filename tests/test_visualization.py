@@ -1,12 +1,15 @@
-"""ForceVisualizer on fixed inputs (a stand-in Meshcat records the calls), and a recorded
-pinch exported with WriteStaticHtml that headless Chromium renders."""
+"""ForceVisualizer on fixed inputs (a stand-in Meshcat records the calls), a recorded
+pinch exported with WriteStaticHtml that headless Chromium renders, and the project's
+Meshcat listening on localhost only."""
 
 import base64
+import ipaddress
 import re
+from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
-from pydrake.geometry import Meshcat
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -15,7 +18,49 @@ from geodex_drake.models import AddGeodexPlant
 from geodex_drake.models.taxels import TaxelLayout
 from geodex_drake.systems.force_visualizer import (ARROW_STYLES, ArrowPose, ForceVisualizer,
                                                    ForceVisualizerParams, TaxelColors, TaxelLevels)
-from geodex_drake.visualization import FindChromium, ScreenshotHtml, WriteStaticHtml
+from geodex_drake.visualization import (FindChromium, ScreenshotHtml, StartLocalMeshcat,
+                                        WriteStaticHtml)
+
+
+def _listening_addresses(port):
+    """The local addresses this process listens on at TCP `port` (from the kernel's socket
+    table, as `ss -ltnp` shows it)."""
+    return {connection.laddr.ip for connection in psutil.Process().net_connections("tcp")
+            if connection.status == psutil.CONN_LISTEN and connection.laddr.port == port}
+
+
+def test_the_projects_meshcat_listens_on_localhost_only(capsys):
+    meshcat = StartLocalMeshcat()
+    addresses = _listening_addresses(meshcat.port())
+    assert addresses and all(ipaddress.ip_address(a).is_loopback for a in addresses), addresses
+    assert meshcat.web_url() == f"http://localhost:{meshcat.port()}"
+    assert "warning" not in capsys.readouterr().err
+    # The negative control: Drake's default host, "*", listens on every interface (0.0.0.0
+    # or ::), which the check above tells apart; and it is said on stderr.
+    exposed = StartLocalMeshcat("*")
+    assert {ipaddress.ip_address(a).is_unspecified
+            for a in _listening_addresses(exposed.port())} == {True}
+    assert f"warning: Meshcat listens on '*' port {exposed.port()}" in capsys.readouterr().err
+
+
+def test_every_meshcat_of_the_project_is_started_by_start_local_meshcat():
+    """Drake's Meshcat and StartMeshcat listen on every interface by default: only
+    StartLocalMeshcat may start one (in the package, the notebooks and the tests)."""
+    root = Path(__file__).resolve().parent.parent
+    files = [*(root / "geodex_drake").rglob("*.py"), *(root / "notebooks").glob("*.ipynb"),
+             *(root / "tests").glob("*.py")]
+    starts = {str(path.relative_to(root)): len(re.findall(r"\b(?:Start)?Meshcat\(",
+                                                          path.read_text()))
+              for path in files}
+    assert {name: count for name, count in starts.items() if count} == {
+        "geodex_drake/visualization.py": 1}
+
+
+def test_a_host_meshcat_cannot_listen_on_is_an_error_naming_it():
+    with pytest.raises(ValueError, match=r"Meshcat cannot listen on host '203.0.113.7'"):
+        StartLocalMeshcat("203.0.113.7")  # TEST-NET-3: no address of this machine
+    with pytest.raises(ValueError, match=r"host must name the interface .* got ''"):
+        StartLocalMeshcat("")  # Drake would take "" for "*"
 
 
 class RecordingMeshcat:
@@ -178,7 +223,7 @@ def recorded_pinch(tmp_path_factory):
     q = rig.pinch_positions()
     center = np.asarray(rig.SPHERE_CENTER)
 
-    meshcat = Meshcat()
+    meshcat = StartLocalMeshcat()
     builder = DiagramBuilder()
     plant = rig.make_plant(builder, rig.SPHERE_CENTER)
     systems = AddGeodexControl(

@@ -4,30 +4,35 @@ for people and, with --json, the figures for machines."""
 import json
 
 from geodex_drake.bench import PAPER_TABLE2, time_planning, time_simulation
+from geodex_drake.commands.options import check_output_file, integer_at_least, positive_float
 
 
 def add_arguments(parser) -> None:
     sub = parser.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
     planning = sub.add_parser("planning", help="SOCP vs geometric planning (paper Table II)")
-    planning.add_argument("--steps", type=int, nargs="+", default=[100, 300],
+    planning.add_argument("--steps", type=integer_at_least(1), nargs="+", default=[100, 300],
                           help="trajectory lengths to time (default: 100 300)")
-    planning.add_argument("--repeats", type=int, default=5,
+    planning.add_argument("--repeats", type=integer_at_least(1), default=5,
                           help="interleaved repeats per method; the median is reported")
     planning.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
-    planning.add_argument("--scaling-contacts", type=int, nargs="*",
+    planning.add_argument("--scaling-contacts", type=integer_at_least(2), nargs="*",
                           default=[2, 3, 4, 5, 6, 8, 12, 16],
                           help="contact counts of the scaling table, at 300 steps "
                                "(default: 2 3 4 5 6 8 12 16; none to skip)")
-    planning.add_argument("--scaling-steps", type=int, nargs="*", default=[100, 300, 1000, 3000],
+    planning.add_argument("--scaling-steps", type=integer_at_least(1), nargs="*",
+                          default=[100, 300, 1000, 3000],
                           help="step counts of the scaling table, 3 contacts "
                                "(default: 100 300 1000 3000; none to skip)")
     sim = sub.add_parser("sim", help="simulation speed of a scenario, split by system")
     sim.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
-    sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    sim.add_argument("--duration", type=positive_float,
+                     help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
 
 
 def run(args) -> int:
+    if args.json:
+        check_output_file(args.json, "--json")
     if args.benchmark == "planning":
         report = time_planning(steps=args.steps, repeats=args.repeats,
                                scaling_contacts=args.scaling_contacts,

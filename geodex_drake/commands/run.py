@@ -4,9 +4,11 @@ the recording, the plot and the metrics on request."""
 import json
 from pathlib import Path
 
-from geodex_drake.systems.common import FEEDBACK
+from geodex_drake.commands.options import (add_meshcat_host_argument, check_output_file,
+                                           positive_float, seed, start_meshcat)
 from geodex_drake.experiment import FormatSummary, RunExperiment
 from geodex_drake.scenario import LoadScenario, OverridesFromAssignments
+from geodex_drake.systems.common import FEEDBACK
 
 
 def add_arguments(parser) -> None:
@@ -14,12 +16,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--feedback", nargs="+", choices=FEEDBACK,
                         help="the force fed back to the controller; several run one after "
                              "the other and are summarised side by side")
-    parser.add_argument("--duration", type=float, help="simulated time [s]")
-    parser.add_argument("--seed", type=int, help="the random seed (sensor errors)")
+    parser.add_argument("--duration", type=positive_float, help="simulated time [s]")
+    parser.add_argument("--seed", type=seed, help="the random seed (sensor errors), in "
+                                                  "[0, 2**32)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field, e.g. planner.min_force=1.0")
     parser.add_argument("--meshcat", action="store_true",
                         help="show the run in Meshcat (a local page; the address is printed)")
+    add_meshcat_host_argument(parser)
     parser.add_argument("--html", metavar="FILE", help="write the Meshcat recording as a page")
     parser.add_argument("--plot", metavar="FILE", help="write the force traces as a PNG")
     parser.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
@@ -35,6 +39,8 @@ def _per_run(path, feedback, several):
 
 
 def run(args) -> int:
+    if args.meshcat_host is not None and not (args.meshcat or args.html):
+        raise ValueError(f"--meshcat-host {args.meshcat_host!r} needs --meshcat or --html")
     overrides = OverridesFromAssignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
@@ -42,14 +48,18 @@ def run(args) -> int:
         overrides["random_seed"] = args.seed
     feedbacks = args.feedback or [None]
     several = len(feedbacks) > 1
+    # Everything is checked before the first run: the scenarios, then the output files.
+    scenarios = [LoadScenario(scenario_name=args.scenario, overrides={
+        **overrides, **({"feedback": feedback} if feedback else {})}) for feedback in feedbacks]
+    outputs = [("--json", args.json)] + [
+        (flag, _per_run(path, scenario.feedback, several))
+        for flag, path in (("--html", args.html), ("--plot", args.plot)) for scenario in scenarios]
+    for flag, path in outputs:
+        if path is not None:
+            check_output_file(path, flag)
     results = []
-    for feedback in feedbacks:
-        scenario = LoadScenario(scenario_name=args.scenario, overrides={
-            **overrides, **({"feedback": feedback} if feedback else {})})
-        meshcat = None
-        if args.meshcat or args.html:
-            from pydrake.geometry import Meshcat
-            meshcat = Meshcat()
+    for scenario in scenarios:
+        meshcat = start_meshcat(args) if args.meshcat or args.html else None
         result = RunExperiment(scenario, meshcat=meshcat, progress=not args.quiet,
                                html=_per_run(args.html, scenario.feedback, several))
         if args.plot:

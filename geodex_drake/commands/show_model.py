@@ -2,6 +2,8 @@
 Allegro hand on the FR3 arm over the table, with one of the paper's objects on the table
 (geodex_drake.models.show)."""
 
+from geodex_drake.commands.options import (add_meshcat_host_argument, check_output_file,
+                                           start_meshcat)
 from geodex_drake.models.catalog import OBJECTS
 from geodex_drake.models.show import WriteSceneHtml
 
@@ -11,9 +13,11 @@ def add_arguments(parser) -> None:
                         help="the HTML file to write (default: %(default)s)")
     parser.add_argument("--object", metavar="NAME", default="wrench", choices=OBJECTS,
                         help="object on the table: %(choices)s (default: %(default)s)")
+    add_meshcat_host_argument(parser)
 
 
 def run(args) -> int:
-    path = WriteSceneHtml(args.html, object_name=args.object)
+    check_output_file(args.html, "--html")
+    path = WriteSceneHtml(args.html, object_name=args.object, meshcat=start_meshcat(args))
     print(f"wrote {path}")
     return 0

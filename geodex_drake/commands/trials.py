@@ -5,21 +5,24 @@ streams the records to --json, resuming from it. See geodex_drake.trials."""
 
 import sys
 
-from geodex_drake.systems.common import FEEDBACK
+from geodex_drake.commands.options import (check_output_file, check_output_folder,
+                                           integer_at_least, positive_float, seed)
 from geodex_drake.scenario import OverridesFromAssignments
+from geodex_drake.systems.common import FEEDBACK
 from geodex_drake.trials import BACKENDS, format_summary, run_trials
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
-    parser.add_argument("--n", type=int, required=True, help="trials per feedback signal")
+    parser.add_argument("--n", type=integer_at_least(1), required=True,
+                        help="trials per feedback signal")
     parser.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(FEEDBACK),
                         help="the feedback signals compared (default: both)")
-    parser.add_argument("--workers", type=int,
+    parser.add_argument("--workers", type=integer_at_least(1),
                         help="parallel processes (default: the number of cores); 1 runs the "
                              "trials in this process")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="trial i uses random seed SEED + i (default 0)")
+    parser.add_argument("--seed", type=seed, default=0,
+                        help="trial i uses random seed SEED + i, in [0, 2**32) (default 0)")
     parser.add_argument("--json", metavar="FILE",
                         help="stream the records here; an existing file's trials are not "
                              "run again")
@@ -29,7 +32,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="with --backend dask: a running dask scheduler's address "
                              "(default: a LocalCluster of --workers processes)")
-    parser.add_argument("--duration", type=float, help="simulated time per trial [s]")
+    parser.add_argument("--duration", type=positive_float,
+                        help="simulated time per trial [s]")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field, e.g. planner.min_force=1.0")
     parser.add_argument("--report", metavar="DIR",
@@ -43,6 +47,10 @@ def run(args) -> int:
     overrides = OverridesFromAssignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
+    if args.json:
+        check_output_file(args.json, "--json")
+    if args.report:
+        check_output_folder(args.report, "--report")
     try:
         document = run_trials(args.scenario, n=args.n, feedbacks=args.feedback,
                               seed=args.seed, overrides=overrides, backend=args.backend,

@@ -1,7 +1,8 @@
 """A Meshcat picture (a standalone HTML file) of the Allegro hand on the FR3 arm over the
 table, with one of the paper's objects on the table (``geodex-drake show-model``).
 
-Works headless: Drake's Meshcat serves on localhost and nothing needs a display.
+Works headless: the Meshcat (geodex_drake.visualization.StartLocalMeshcat) serves on localhost
+and nothing needs a display.
 """
 
 from pathlib import Path
@@ -37,12 +38,16 @@ def MakeModelScene(*, object_name: str = "wrench", meshcat: Meshcat | None = Non
     return diagram, plant
 
 
-def WriteSceneHtml(filename, *, object_name: str = "wrench") -> Path:
-    """Publishes one frame of the scene to a local Meshcat and writes its StaticHtml."""
+def WriteSceneHtml(filename, *, object_name: str = "wrench",
+                   meshcat: Meshcat | None = None) -> Path:
+    """Publishes one frame of the scene to `meshcat` (default: StartLocalMeshcat(), on
+    localhost) and writes its StaticHtml."""
     path = Path(filename)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"html: folder {path.parent} does not exist")
-    meshcat = Meshcat()
+    if meshcat is None:
+        from geodex_drake.visualization import StartLocalMeshcat
+        meshcat = StartLocalMeshcat()
     diagram, _ = MakeModelScene(object_name=object_name, meshcat=meshcat)
     diagram.ForcedPublish(diagram.CreateDefaultContext())
     meshcat.SetCameraPose(CAMERA_POSITION, CAMERA_TARGET)

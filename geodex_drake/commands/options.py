@@ -1,0 +1,96 @@
+"""What several subcommands share: argument types that name the flag and its value on bad
+input (argparse prints "argument --flag: ..."), the output-path checks made before any
+simulation, and the Meshcat host option."""
+
+import argparse
+import math
+import tempfile
+from pathlib import Path
+
+from geodex_drake.scenario import check_seed
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def integer_at_least(minimum: int):
+    """An argparse type: an integer >= minimum."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+    parse.__name__ = f"integer_at_least_{minimum}"
+    return parse
+
+
+def seed(text: str) -> int:
+    """An argparse type: a random seed, an integer in [0, 2**32)."""
+    try:
+        value = int(text)
+        check_seed(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32), "
+                                         f"got {text!r}") from None
+    return value
+
+
+def check_output_file(path, flag: str) -> None:
+    """Raises ValueError naming `flag` unless a file can be written at `path`: its folder
+    exists and we may create the file there (or append to it, if it exists). Tried, not
+    guessed from permission bits: nothing that was not there stays."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder, not a file")
+    if not path.parent.is_dir():
+        raise ValueError(f"{flag} {path}: folder {path.parent} does not exist")
+    existed = path.exists()
+    try:
+        with path.open("a"):
+            pass
+    except OSError as error:
+        raise ValueError(f"{flag} {path}: cannot write it ({error.strerror})") from None
+    if not existed:
+        path.unlink()
+
+
+def check_output_folder(path, flag: str) -> None:
+    """Raises ValueError naming `flag` unless files can be written in the folder `path`,
+    or in the nearest folder above it that exists (the missing ones are made later)."""
+    path = Path(path)
+    existing = next(p for p in [path, *path.absolute().parents] if p.exists())
+    if not existing.is_dir():
+        raise ValueError(f"{flag} {path}: {existing} is not a folder")
+    try:
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as error:
+        raise ValueError(f"{flag} {path}: cannot write in {existing} ({error.strerror})") from None
+
+
+def add_meshcat_host_argument(parser) -> None:
+    parser.add_argument("--meshcat-host", metavar="HOST",
+                        help="the interface Meshcat listens on (default: localhost only); "
+                             "another, e.g. '*' for every interface, lets anyone who can reach "
+                             "this machine see and change the scene (a warning says so)")
+
+
+def start_meshcat(args):
+    """A Meshcat on --meshcat-host (default localhost): StartLocalMeshcat."""
+    from geodex_drake.visualization import StartLocalMeshcat
+
+    host = "localhost" if args.meshcat_host is None else args.meshcat_host
+    try:
+        return StartLocalMeshcat(host)
+    except ValueError as error:
+        raise ValueError(f"--meshcat-host {host!r}: {error}") from None
