@@ -25,7 +25,11 @@ directives, which we do not do. Shifting the contact points moves the grasp rela
 object, which is the same relative perturbation for the fingers.
 
 Backends. "local": a concurrent.futures.ProcessPoolExecutor with the "spawn" start method
-(Drake and fork do not mix); one worker runs the trials in this process. "dask": the same
+(Drake and fork do not mix); one worker runs the trials in this process. On Ctrl-C (SIGINT)
+the pending trials are cancelled and the running ones' workers are ended at once (the
+finished records are in the JSON file already); the workers ignore SIGINT themselves (a
+terminal sends it to the whole process group), and end within a second if the parent is
+killed (SIGTERM). "dask": the same
 trials on dask.distributed (the optional extra `geodex-drake[dask]`), on a scheduler's
 cluster (`scheduler=ADDRESS`) or on a LocalCluster of worker processes started here. Why
 dask: it installs from pip alone (no cluster manager, no services), it runs a LocalCluster
@@ -46,6 +50,7 @@ import json
 import math
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -327,10 +332,17 @@ def _dask_client(workers, scheduler):
     return Client(cluster), cluster
 
 
-def _exit_with_parent(parent_pid: int) -> None:
-    """A pool worker's initializer: a thread that ends the worker once its parent is gone
-    (killed), instead of leaving it waiting for work forever."""
+def _start_worker(parent_pid: int, started, stopping) -> None:
+    """A pool worker's initializer. It leaves Ctrl-C to the parent (which ends the workers),
+    tells the parent its pid (`started`, a queue), ends at once if the parent is stopping
+    already, and starts a thread that ends the worker once its parent is gone (killed),
+    instead of leaving it waiting for work forever."""
     import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    started.put(os.getpid())
+    if stopping.is_set():  # after the put: a parent that stops sees the pid or is seen here
+        os._exit(1)
 
     def watch():
         while os.getppid() == parent_pid:
@@ -340,15 +352,17 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def _stop_workers(executor) -> None:
-    """Cancels the pending trials and ends the running ones (on an interruption)."""
+def _stop_workers(executor, started, stopping) -> None:
+    """Cancels the pending trials and ends the workers of the running ones (SIGTERM), on an
+    interruption. concurrent.futures has no public way to end the workers before Python 3.14
+    (terminate_workers); the workers gave their pids to `started` when they started."""
+    stopping.set()  # first: a worker that starts from now on ends by itself
     executor.shutdown(wait=False, cancel_futures=True)
-    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
-    if terminate is not None:
-        terminate()
-        return
-    for process in list((getattr(executor, "_processes", None) or {}).values()):
-        process.terminate()
+    while not started.empty():
+        try:
+            os.kill(started.get(), signal.SIGTERM)
+        except ProcessLookupError:  # ended already
+            pass
 
 
 def _execute(pending, *, backend, workers, scheduler, on_record):
@@ -359,15 +373,16 @@ def _execute(pending, *, backend, workers, scheduler, on_record):
         return
     if backend == "local":
         context = multiprocessing.get_context("spawn")
+        started, stopping = context.SimpleQueue(), context.Event()
         with concurrent.futures.ProcessPoolExecutor(
-                max_workers=workers, mp_context=context, initializer=_exit_with_parent,
-                initargs=(os.getpid(),)) as executor:
+                max_workers=workers, mp_context=context, initializer=_start_worker,
+                initargs=(os.getpid(), started, stopping)) as executor:
             futures = [executor.submit(run_trial, spec) for spec in pending]
             try:
                 for future in concurrent.futures.as_completed(futures):
                     on_record(future.result())
             except BaseException:
-                _stop_workers(executor)
+                _stop_workers(executor, started, stopping)
                 raise
         return
     from dask.distributed import as_completed

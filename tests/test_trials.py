@@ -2,10 +2,13 @@
 from the JSON file, and the dask backend giving the local backend's metrics."""
 
 import json
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
+import psutil
 import pytest
 
 from geodex_drake import cli, trials
@@ -202,6 +205,45 @@ def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
     assert set(records) == {("estimated", 0), ("estimated", 1)}
     for key, record in records.items():
         assert _metrics(record) == _metrics(local[key])  # exactly: deterministic
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_an_interruption_stops_the_running_trials_at_once(signal_number, tmp_path):
+    """The signal comes once the first record is written, while the next trials run (about
+    5 s of wall time each): the command and its workers end within seconds, not when the
+    trials finish. Ctrl-C (SIGINT): status 130, the finished records kept in the JSON file
+    and the hint to resume; SIGTERM ends the command at once (no handler)."""
+    path = tmp_path / "trials.json"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "geodex_drake", "trials", "wrench_grasp", "--n", "3", "--workers",
+         "2", "--duration", "1.0", "--quiet", "--json", str(path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not path.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert path.exists(), process.communicate(timeout=60)
+        workers = psutil.Process(process.pid).children(recursive=True)
+        process.send_signal(signal_number)
+        interrupted = time.monotonic()
+        stdout, stderr = process.communicate(timeout=60)
+        _, alive = psutil.wait_procs(workers, timeout=max(0.1, 3.0 - (time.monotonic()
+                                                                        - interrupted)))
+        took = time.monotonic() - interrupted
+    finally:
+        process.kill()
+    assert len(workers) >= 2 and not alive, f"workers still running: {alive}"
+    assert took < 3.0, f"took {took:.1f} s to stop"
+    records = [r for group in json.loads(path.read_text())["feedback"].values()
+               for r in group["records"]]
+    assert 1 <= len(records) < 6
+    if signal_number == signal.SIGTERM:
+        assert process.returncode == -signal.SIGTERM
+        return
+    assert process.returncode == 130, stderr
+    assert stderr.endswith(f"geodex-drake trials: interrupted; the finished trials are in "
+                           f"{path}; the same command resumes\n"), stderr
+    assert "Traceback" not in stderr and stdout == ""
 
 
 def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
