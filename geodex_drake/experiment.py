@@ -26,6 +26,7 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
                 "estimated": "force_estimator.estimated_forces_W",
                 "raw": "raw_forces.estimated_forces_W",
                 "true": "tactile_sensor.true_contact_forces_W",
+                "in_contact": "tactile_sensor.in_contact",
                 "planner_status": "force_planner.status",
                 "estimator_status": "force_estimator.status",
                 "positions": "plant.state"}
@@ -40,7 +41,8 @@ class ExperimentResult:
     grasp). object_position: (K, 3) [m] and object_rotation: (K, 3, 3) in W; hand_position,
     hand_rotation: the same for the hand's base (hand_root). object_angle_deg and
     object_angle_reference_deg: (K,) for the pivoting scenarios, else None.
-    planner_status, estimator_status: (K,) Status values. metrics: see `metrics`.
+    planner_status, estimator_status: (K,) Status values. in_contact: (K, 4) bool, the
+    fingertip reads a force (tactile_sensor.in_contact). metrics: see `grasp_metrics`.
     """
 
     scenario: str
@@ -58,6 +60,7 @@ class ExperimentResult:
     hand_rotation: np.ndarray
     planner_status: np.ndarray
     estimator_status: np.ndarray
+    in_contact: np.ndarray
     object_angle_deg: np.ndarray = None
     object_angle_reference_deg: np.ndarray = None
     wall_time_s: float = 0.0
@@ -165,7 +168,8 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         hand_position=np.array([X.translation() for X in hand_X]),
         hand_rotation=np.array([X.rotation().matrix() for X in hand_X]),
         planner_status=data["planner_status"].data()[0],
-        estimator_status=data["estimator_status"].data()[0], wall_time_s=wall)
+        estimator_status=data["estimator_status"].data()[0],
+        in_contact=data["in_contact"].data().T > 0.5, wall_time_s=wall)
 
 
 def _rotation_deg(R_a, R_b) -> float:
@@ -173,10 +177,14 @@ def _rotation_deg(R_a, R_b) -> float:
 
 
 def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
-    """The run's figures:
-    force_error_N / force_error_true_N: mean over the grasp's fingers and the samples
-        from metrics.convergence_time to lift_end of |f_des - f_obs| (the fed-back
-        signal) and of |f_des - f_true| [N];
+    """The run's figures (None where there is nothing to judge them by):
+    force_error_N / force_error_true_N: the mean of |f_des - f_obs| (the fed-back signal)
+        and of |f_des - f_true| [N] over the touching pairs (sample, finger): the samples
+        from metrics.convergence_time to lift_end and the grasp's fingers, where that
+        finger touches (in_contact: its fingertip reads a force). A finger that does not
+        touch has no error to measure (its desired and observed forces are both zero), so
+        it is left out rather than counted as 0 N; None if no finger of the grasp touches
+        in the window (the object was dropped, or never grasped);
     object_rotation_deg: the largest rotation of the object relative to the hand between
         metrics.hold_start and metrics.lift_end [deg];
     object_displacement_m: the largest displacement of the object relative to the hand
@@ -189,10 +197,11 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     t = result.times
     fingers = [FINGERS.index(f) for f in result.fingers]
     late = (t >= spec.convergence_time) & (t <= spec.lift_end)
+    touching = late[:, None] & result.in_contact[:, fingers]  # (K, grasp fingers)
 
     def error(observed):
-        e = result.desired[late][:, fingers] - observed[late][:, fingers]
-        return float(np.mean(np.linalg.norm(e, axis=2))) if late.any() else None
+        e = np.linalg.norm(result.desired[:, fingers] - observed[:, fingers], axis=2)
+        return float(np.mean(e[touching])) if touching.any() else None
 
     window = (t >= spec.hold_start) & (t <= spec.lift_end)
     relative = [R_h.T @ R_o for R_h, R_o in zip(result.hand_rotation[window],
@@ -246,9 +255,11 @@ _SUMMARY_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
 
 
 def FormatSummary(results) -> str:
-    """A table with one column per run (e.g. estimated and raw feedback side by side)."""
+    """A table with one column per run (e.g. estimated and raw feedback side by side); a
+    figure that could not be judged (None, e.g. the force error without contact) is n/a."""
     header = ["", *[f"{r.feedback} (seed {r.seed})" for r in results]]
-    rows = [[label, *["-" if r.metrics[key] is None else fmt(r.metrics[key]) for r in results]]
+    rows = [[label, *["n/a" if r.metrics[key] is None else fmt(r.metrics[key])
+                      for r in results]]
             for label, key, fmt in _SUMMARY_ROWS if all(key in r.metrics for r in results)]
     rows.append(["real time factor", *[f"{r.record()['real_time_factor']:.2f}" for r in results]])
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]

@@ -32,15 +32,18 @@ NOISE_LEVELS = (0.0, 0.1, 0.25, 0.5)  # [N] the sensor's standard deviation, est
 
 
 def _mean_std_text(stats) -> str:
+    """mean +- std (count) of the trials that have a value; n/a if none has (a force error
+    is None without contact: missing, not 0 N)."""
     if not stats or stats.get("mean") is None:
-        return "-"
+        return "n/a"
     std = stats.get("std")
-    return f"{stats['mean']:.3f} +- {std:.3f}" if std is not None else f"{stats['mean']:.3f}"
+    text = f"{stats['mean']:.3f} +- {std:.3f}" if std is not None else f"{stats['mean']:.3f}"
+    return f"{text} ({stats['n']})"
 
 
 def _median_text(values) -> str:
     values = [float(v) for v in values if v is not None]
-    return f"{np.median(values):.2f}" if values else "-"
+    return f"{np.median(values):.2f}" if values else "n/a"
 
 
 def table_iii_rows(documents) -> list[dict]:

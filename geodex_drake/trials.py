@@ -209,7 +209,8 @@ def _mean_std(values) -> dict:
 def summarize(records) -> dict:
     """Per feedback signal (FEEDBACK order): n, successes, success_rate, ci_low, ci_high
     (95% Wilson) and force_error_N, {"success": ..., "failure": ...}, each the n, mean and
-    std of force_error_N over the successful / failed trials that have one."""
+    std of force_error_N over the successful / failed trials that have one (not None: a
+    trial whose grasp never touched in its window has none, see experiment.grasp_metrics)."""
     by_feedback: dict = {}
     for record in records:
         by_feedback.setdefault(record["feedback"], []).append(record)
@@ -452,7 +453,7 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
 
 def _interval_text(stats) -> str:
     if stats["mean"] is None:
-        return "-"
+        return "n/a"
     if stats["std"] is None:  # one trial
         return f"{stats['mean']:.3f} ({stats['n']})"
     return f"{stats['mean']:.3f} +- {stats['std']:.3f} ({stats['n']})"
@@ -460,8 +461,9 @@ def _interval_text(stats) -> str:
 
 def format_summary(document) -> str:
     """The paper's Table III for one scenario: per feedback signal, the success rate with
-    its 95% Wilson interval, and the force error fed back (mean +- std, over the trials
-    that have one) of the successful and of the failed trials."""
+    its 95% Wilson interval, and the force error fed back (mean +- std (count), over the
+    trials that have one: a trial without contact has none) of the successful and of the
+    failed trials; n/a if none has one."""
     header = ["feedback", "success", "95% CI", "force error, success [N]",
               "force error, failure [N]"]
     rows = []

@@ -38,9 +38,9 @@ def test_table_iii_rows_and_files(tmp_path):
     rows = table_iii_rows([_document()])
     assert [(r["feedback"], r["success rate"], r["95% CI"], r["paper (hardware)"])
             for r in rows] == [("estimated", "75%", "30-95%", "80%"), ("raw", "0%", "0-49%", "20%")]
-    assert rows[0]["force error, successes [N]"] == "0.110 +- 0.010"
-    assert rows[0]["force error, failures [N]"] == "0.130"  # one trial: no std
-    assert rows[1]["force error, successes [N]"] == "-"
+    assert rows[0]["force error, successes [N]"] == "0.110 +- 0.010 (3)"
+    assert rows[0]["force error, failures [N]"] == "0.130 (1)"  # one trial: no std
+    assert rows[1]["force error, successes [N]"] == "n/a"  # none: missing, not 0 N
     assert rows[0]["rotation in the hand, median [deg]"] == "2.00"  # 0.5, 1.5, 2.5, 3.5
     md, path = write_table(rows, tmp_path, "table_iii")
     assert md.read_text().count("\n") == 4 and "| wrench_grasp | raw |" in md.read_text()
