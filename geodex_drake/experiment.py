@@ -181,10 +181,12 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     force_error_N / force_error_true_N: the mean of |f_des - f_obs| (the fed-back signal)
         and of |f_des - f_true| [N] over the touching pairs (sample, finger): the samples
         from metrics.convergence_time to lift_end and the grasp's fingers, where that
-        finger touches (in_contact: its fingertip reads a force). A finger that does not
-        touch has no error to measure (its desired and observed forces are both zero), so
-        it is left out rather than counted as 0 N; None if no finger of the grasp touches
-        in the window (the object was dropped, or never grasped);
+        finger touches the object (a nonzero true contact force) and its fingertip reads a
+        force (in_contact). A finger that does not touch has no error to measure (the
+        desired and observed forces of a finger the sensor does not see are zero), and a
+        reading without contact (a taxel's hysteresis after a release) is not one the grasp
+        makes, so both are left out rather than counted; None if no pair is left (the
+        object was dropped, or never grasped): missing, not 0 N;
     object_rotation_deg: the largest rotation of the object relative to the hand between
         metrics.hold_start and metrics.lift_end [deg];
     object_displacement_m: the largest displacement of the object relative to the hand
@@ -197,7 +199,8 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     t = result.times
     fingers = [FINGERS.index(f) for f in result.fingers]
     late = (t >= spec.convergence_time) & (t <= spec.lift_end)
-    touching = late[:, None] & result.in_contact[:, fingers]  # (K, grasp fingers)
+    touching = (late[:, None] & result.in_contact[:, fingers]
+                & (np.linalg.norm(result.true[:, fingers], axis=2) > 0))  # (K, grasp fingers)
 
     def error(observed):
         e = np.linalg.norm(result.desired[:, fingers] - observed[:, fingers], axis=2)

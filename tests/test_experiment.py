@@ -19,23 +19,26 @@ GRASP = [FINGERS.index(f) for f in SCENARIO.grasp.fingers]  # thumb, index, midd
 TIMES = np.round(np.arange(0.0, 3.0 + 1e-9, 0.01), 10)
 
 
-def result(*, touching):
+def result(*, touching, sensed=None):
     """Every finger of the grasp is asked for 2 N along y, the estimate (fed back) reads
-    1.5 N and the truth 2.25 N where it touches (touching: (K, 4) bool); where a finger
-    does not touch, all three are 0, as the planner's and the estimator's outputs are."""
+    1.5 N and the truth is 2.25 N where it touches (touching: (K, 4) bool); where a finger
+    does not touch, all three are 0, as the planner's and the estimator's outputs are.
+    sensed: where the fingertips read a force (in_contact; default: where they touch)."""
     k = len(TIMES)
+    sensed = touching if sensed is None else sensed
     forces = {}
-    for name, value in (("desired", 2.0), ("estimated", 1.5), ("true", 2.25)):
+    for name, value, where in (("desired", 2.0, sensed), ("estimated", 1.5, sensed),
+                               ("true", 2.25, touching)):
         f = np.zeros((k, len(FINGERS), 3))
         f[:, GRASP, 1] = value
-        f[~touching] = 0.0
+        f[~where] = 0.0
         forces[name] = f
     return ExperimentResult(
         scenario=SCENARIO.name, feedback="estimated", seed=0, fingers=SCENARIO.grasp.fingers,
         times=TIMES, raw=forces["estimated"].copy(), object_position=np.zeros((k, 3)),
         object_rotation=np.tile(np.eye(3), (k, 1, 1)), hand_position=np.zeros((k, 3)),
         hand_rotation=np.tile(np.eye(3), (k, 1, 1)), planner_status=np.zeros(k),
-        estimator_status=np.zeros(k), in_contact=touching, **forces)
+        estimator_status=np.zeros(k), in_contact=sensed, **forces)
 
 
 def contact(*, until=np.inf, fingers=GRASP):
@@ -58,7 +61,12 @@ def test_the_force_error_is_the_mean_over_the_touching_fingers_in_the_window():
 
 
 def test_without_contact_in_the_window_the_force_error_is_missing_not_zero():
-    run = result(touching=contact(until=0.8))  # dropped before the window opens
+    # Dropped before the window opens, though a fingertip reads a force (its hysteresis)
+    # until 1.05 s: a reading without contact is no error of the grasp's (it would read
+    # 0.5 N from those 5 samples).
+    sensed = contact(until=0.8)
+    sensed[TIMES < 1.05, GRASP[1]] = True
+    run = result(touching=contact(until=0.8), sensed=sensed)
     run.metrics = grasp_metrics(run, SCENARIO)
     assert run.metrics["force_error_N"] is None and run.metrics["force_error_true_N"] is None
     record = run.record()
