@@ -36,14 +36,29 @@ from geodex_drake.geometry.examples import (TABLE2_OBJECT, TABLE2_PLANNER, movin
 # The paper's Table II: steps -> (SOCP, geometric) planning times [s].
 PAPER_TABLE2 = {100: (4.81, 0.31), 300: (13.36, 0.97)}
 
-# Each system's per-tick entry point (module file, function name), for the time split.
-_SYSTEM_CALLBACKS = {
-    "tactile_sensor": ("systems/tactile_sensor.py", "_update"),
-    "force_estimator": ("systems/force_estimator.py", "_update"),
-    "force_planner": ("systems/force_planner.py", "_replan"),
-    "admittance_controller": ("systems/admittance.py", "_update"),
-    "gravity_compensation": ("systems/gravity_compensation.py", "_calc"),
-}
+
+
+def system_callbacks() -> dict:
+    """Each of our systems' per-tick entry point, for the time split: the station's
+    subsystem name -> (its class, the callback's method name). time_simulation finds the
+    callback's profile entry from the method's code, so a renamed one is an error here."""
+    from geodex_drake.systems.admittance import AdmittanceController
+    from geodex_drake.systems.force_estimator import ForceEstimator
+    from geodex_drake.systems.force_planner import ForcePlanner
+    from geodex_drake.systems.gravity_compensation import GravityCompensation
+    from geodex_drake.systems.tactile_sensor import TactileSensorModel
+
+    return {"tactile_sensor": (TactileSensorModel, "_update"),
+            "force_estimator": (ForceEstimator, "_update"),
+            "force_planner": (ForcePlanner, "_replan"),
+            "admittance_controller": (AdmittanceController, "_update"),
+            "gravity_compensation": (GravityCompensation, "_calc")}
+
+
+def _profile_key(system, method) -> tuple:
+    """The cProfile/pstats key (file, first line, name) of system.method."""
+    code = getattr(system, method).__code__
+    return code.co_filename, code.co_firstlineno, code.co_name
 
 
 def time_simulation(scenario_name: str, *, duration: float | None = None) -> dict:
@@ -72,10 +87,9 @@ def time_simulation(scenario_name: str, *, duration: float | None = None) -> dic
     stats = pstats.Stats(profiler).stats
     total_profiled = sum(entry[2] for entry in stats.values())  # all functions' own time
     shares = {}
-    for name, (path, function) in _SYSTEM_CALLBACKS.items():
-        cumulative = sum(entry[3] for (file, _, func), entry in stats.items()
-                         if file.endswith(path) and func == function)
-        shares[name] = cumulative / total_profiled
+    for name, (system, method) in system_callbacks().items():
+        entry = stats.get(_profile_key(system, method))  # None: never called
+        shares[name] = 0.0 if entry is None else entry[3] / total_profiled  # cumulative
     shares["plant_and_rest"] = max(0.0, 1.0 - sum(shares.values()))
     return {"benchmark": "sim", "scenario": scenario.name, "duration_s": scenario.duration,
             "wall_s": result.wall_time_s,

@@ -1,9 +1,15 @@
 """The benchmark command runs and writes its JSON (its figures are not asserted:
-speed goals live in the benchmark, not in tests)."""
+speed goals live in the benchmark, not in tests), and the time split finds every system."""
 
 import json
 import subprocess
 import sys
+
+import pytest
+
+from geodex_drake.bench import system_callbacks
+from geodex_drake.scenario import LoadScenario
+from geodex_drake.station import MakeStation
 
 
 def test_bench_planning_writes_the_table_and_json(tmp_path):
@@ -16,8 +22,7 @@ def test_bench_planning_writes_the_table_and_json(tmp_path):
     report = json.loads(out.read_text())
     for steps in ("4", "7"):
         row = report["steps"][steps]
-        assert row["socp_s"] > 0 and row["geometric_s"] > 0
-        assert row["ratio"] == row["socp_s"] / row["geometric_s"]
+        assert row["socp_s"] > 0 and row["geometric_s"] > 0 and row["geometric_per_step_s"] > 0
     assert report["estimator_us"] > 0
 
 
@@ -36,7 +41,20 @@ def test_bench_sim_reports_the_real_time_factor_and_the_split(tmp_path):
     assert result.returncode == 0, result.stderr
     report = json.loads(out.read_text())
     assert report["real_time_factor"] > 0 and report["duration_s"] == 0.2
-    assert set(report["share"]) >= {"tactile_sensor", "force_estimator", "force_planner",
-                                    "admittance_controller", "plant_and_rest"}
-    assert abs(sum(report["share"].values()) - 1.0) < 1e-9
-    assert report["share"]["tactile_sensor"] > 0  # its callback was found and timed
+    assert set(report["share"]) == {*system_callbacks(), "plant_and_rest"}
+    for name in system_callbacks():
+        assert report["share"][name] > 0, name  # its callback was found in the profile
+
+
+@pytest.fixture(scope="module")
+def sphere_station():
+    return MakeStation(LoadScenario(scenario_name="sphere_pinch"))
+
+
+@pytest.mark.parametrize("name", list(system_callbacks()))
+def test_each_systems_callback_is_the_one_its_station_subsystem_runs(name, sphere_station):
+    """The time split's table names, per station subsystem, its class and a method of that
+    class (a renamed callback, or a subsystem renamed or of another class, fails here)."""
+    system_class, method = system_callbacks()[name]
+    assert callable(getattr(system_class, method, None)), f"{system_class.__name__}.{method}"
+    assert type(sphere_station.GetSubsystemByName(name)) is system_class

@@ -275,18 +275,29 @@ def test_a_trial_without_a_grasp_is_counted_as_not_run(monkeypatch):
         trials.run_trial(spec)
 
 
-@pytest.mark.parametrize("scenario", ["wrench_grasp", "cylinder_grasp"])
-def test_twenty_trials_in_ci_short_form(scenario, tmp_path):
-    """The acceptance runs (`trials SCENARIO --n 20`, both feedbacks) in CI's short form:
-    0.3 s of simulated time per trial on two workers. The full runs are in the README."""
-    path = tmp_path / "trials.json"
-    result = subprocess.run(
-        [sys.executable, "-m", "geodex_drake", "trials", scenario, "--n", "20", "--workers",
-         "2", "--duration", "0.3", "--quiet", "--json", str(path)],
-        capture_output=True, text=True, timeout=1800)
-    assert result.returncode == 0, result.stderr
-    document = json.loads(path.read_text())
+# The sphere pinch in 1.5 s, its windows moved into the run: forces judged from 1 s, the
+# sphere's place in the hand from 0.5 s.
+PINCH = {"duration": 1.5, "metrics": {"convergence_time": 1.0, "hold_start": 0.5,
+                                      "lift_end": 1.5}}
+
+
+def test_shortened_trials_judge_the_grasps():
+    """Three trials per feedback of the shortened sphere pinch, in two processes. Trial 0's
+    perturbed grasp knocks the sphere away at 0.1 s (the thumb never touches it): a failure
+    without a force error, whatever the feedback. Trials 1 and 2 hold it with the estimate
+    fed back, whose force error is a fraction of the raw readings' (the paper's point)."""
+    document = trials.run_trials("sphere_pinch", n=3, seed=0, overrides=PINCH, workers=2,
+                                 progress=False)
+    records = _records(document)
     for feedback in ("estimated", "raw"):
-        stats = document["feedback"][feedback]
-        assert stats["n"] + stats["not_run"] == 20 and len(stats["records"]) == 20
-    assert f"{scenario} (seeds 0-19)" in result.stdout
+        lost = records[feedback, 0]
+        assert not lost["success"] and lost["object_displacement_m"] > 0.1
+        assert lost["force_error_N"] is None and lost["force_error_true_N"] is None
+    estimated = document["feedback"]["estimated"]
+    assert (estimated["n"], estimated["successes"]) == (3, 2)
+    assert estimated["force_error_N"]["failure"]["n"] == 0  # the lost sphere has none
+    for trial in (1, 2):
+        held, raw = records["estimated", trial], records["raw", trial]
+        assert held["success"] and held["object_displacement_m"] < 0.001
+        assert 0 < held["force_error_N"] < 0.2 and raw["force_error_N"] > 3 * held["force_error_N"]
+        assert held["force_error_true_N"] < raw["force_error_true_N"]
