@@ -310,8 +310,15 @@ def scenario_file() -> Path:
 
 
 def ScenarioNames(filename=None) -> dict[str, str]:
-    """Scenario name -> its one-line description, in file order."""
-    data = yaml.safe_load(Path(filename or scenario_file()).read_text())
+    """Scenario name -> its one-line description, in file order. Raises ValueError if the
+    file is not YAML with a mapping of scenarios."""
+    path = Path(filename or scenario_file())
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path} is not a scenario file: {error}") from None
+    if not isinstance(data, dict) or not all(isinstance(e, dict) for e in data.values()):
+        raise ValueError(f"{path} is not a scenario file (a mapping of name: scenario)")
     return {name: str(entry.get("description", "")).strip().splitlines()[0]
             for name, entry in data.items() if not name.startswith("_")}
 

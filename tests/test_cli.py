@@ -122,6 +122,8 @@ BAD_INPUT = [  # (arguments, what the one error line must name: the flag or key,
     (["bench", "sim", "wrench_grasp", "--duration", "inf"], ["--duration", "'inf'"]),
     (["show-model", "--html", "{tmp}/missing/scene.html"], ["--html", "{tmp}/missing"]),
     (["show-model", "--object", "hammer"], ["--object", "'hammer'"]),
+    (["scenarios", "--file", "{tmp}/none.yaml"], ["--file", "{tmp}/none.yaml"]),
+    (["scenarios", "--file", __file__], [__file__, "is not a scenario file"]),
 ]
 
 

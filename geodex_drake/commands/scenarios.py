@@ -1,5 +1,7 @@
 """``geodex-drake scenarios``: the scenarios, one line each."""
 
+from pathlib import Path
+
 from geodex_drake.scenario import ScenarioNames, scenario_file
 
 
@@ -9,6 +11,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    if args.file is not None and not Path(args.file).is_file():
+        raise ValueError(f"--file {args.file}: no such file")
     names = ScenarioNames(args.file)
     width = max(map(len, names))
     for name, description in names.items():
