@@ -89,11 +89,14 @@ def test_write_report_of_no_trials_writes_no_table(tmp_path):
 
 
 def test_trials_report_command(tmp_path):
-    """`geodex-drake trials ... --report DIR`, shortened: one 0.3 s trial scored from 0.1 s."""
+    """`geodex-drake trials ... --report DIR`, shortened: one 0.3 s trial scored from 0.1 s
+    (seed 1: seed 0's perturbed grasp knocks the sphere away, and a trial without contact
+    has no force error, so no representative trace)."""
     import subprocess
     import sys
     command = [sys.executable, "-m", "geodex_drake", "trials", "sphere_pinch", "--n", "1",
-               "--feedback", "estimated", "--workers", "1", "--duration", "0.3", "--quiet",
+               "--seed", "1", "--feedback", "estimated", "--workers", "1", "--duration", "0.3",
+               "--quiet",
                "--set", "metrics.convergence_time=0.1", "--set", "metrics.hold_start=0.1",
                "--set", "metrics.lift_end=0.3", "--report", str(tmp_path)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
