@@ -258,9 +258,9 @@ def test_estimator_fast_path_and_cache_give_the_built_estimate():
                                   .reshape(-1, 3))
     np.testing.assert_array_equal(estimator.estimate([2.0, 1.5, 1.2]), estimator.estimate(m))
     for bad, pattern in (([1.0, 2.0], "one normal force per finger"),
-                         ([1.0, np.nan, 2.0], "finite and >= 0"),
-                         ([1.0, -1e-9, 2.0], "finite and >= 0"),
-                         ([1.0, np.inf, 2.0], "finite and >= 0"),
+                         ([1.0, np.nan, 2.0], r"must be in \[0, 1e\+09\]"),
+                         ([1.0, -1e-9, 2.0], r"must be in \[0, 1e\+09\]"),
+                         ([1.0, np.inf, 2.0], r"must be in \[0, 1e\+09\]"),
                          (5.0, "one normal force per finger")):
         with pytest.raises(ValueError, match=pattern):
             estimator.estimate(bad)

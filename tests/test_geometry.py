@@ -343,5 +343,5 @@ def test_torque_tolerance_accepts_a_pinch_slightly_off_the_com():
     np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-12)  # the weight is carried
     assert np.linalg.norm(wrench[3:]) == pytest.approx(unbalanced)  # but not its torque
     assert plan_forces(soft).min_margin > -1e-9
-    with pytest.raises(ValueError, match="torque_tolerance must be finite and >= 0"):
+    with pytest.raises(ValueError, match=r"torque_tolerance must be in \[0, "):
         ContactSet(**pinch, torque_tolerance=-1.0)

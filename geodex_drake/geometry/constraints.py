@@ -21,6 +21,8 @@ import dataclasses as dc
 
 import numpy as np
 
+from geodex_drake.geometry.checks import MAX_EDGES, MAX_FORCE_N, integer, real
+
 FAMILIES = ("friction", "min_force", "max_force")
 FRICTION, MIN_FORCE, MAX_FORCE = range(3)
 
@@ -43,8 +45,7 @@ class RowLayout:
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
               max_force: float | None = None) -> "RowLayout":
-        check_planner_arguments(min_force, edges, max_force)
-        edges = int(edges)
+        min_force, edges, max_force = check_planner_arguments(min_force, edges, max_force)
         n = contacts.num_contacts
         fingers = contacts.finger_indices
         theta = 2.0 * np.pi * np.arange(edges) / edges
@@ -83,14 +84,15 @@ class RowLayout:
             + K[:, 2, None] * F[..., 2, :]
 
 
-def check_planner_arguments(min_force, edges, max_force) -> None:
-    if int(edges) != edges or edges < 3:
-        raise ValueError(f"edges must be an integer >= 3, got {edges!r}")
-    if not np.isfinite(min_force) or min_force < 0:
-        raise ValueError(f"min_force must be finite and >= 0, got {min_force!r}")
-    if max_force is not None and (not np.isfinite(max_force) or max_force <= min_force):
-        raise ValueError(f"max_force must be finite and > min_force ({min_force}), "
-                         f"got {max_force!r}")
+def check_planner_arguments(min_force, edges, max_force) -> tuple:
+    """(min_force, edges, max_force) checked (ValueError naming the argument) and as
+    float, int and float or None."""
+    min_force = real("min_force", min_force, low=0.0, high=MAX_FORCE_N)
+    edges = integer("edges", edges, low=3, high=MAX_EDGES)
+    if max_force is not None:
+        max_force = real(f"max_force (> min_force {min_force:g})", max_force, low=min_force,
+                         high=MAX_FORCE_N, open_low=True)
+    return min_force, edges, max_force
 
 
 def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -16,19 +16,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from geodex_drake.geometry.checks import (MAX_ACCELERATION, MAX_FORCE_N, MAX_FRICTION,
+                                          MAX_LENGTH_M, MAX_MASS_KG, real, real_array)
 
-def _finite(name, value, shape=None) -> np.ndarray:
-    array = np.array(value, dtype=float)
+
+def _finite(name, value, shape=None, *, bound=MAX_LENGTH_M) -> np.ndarray:
+    array = real_array(name, value, low=-bound, high=bound)
     if shape is not None and array.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got shape {array.shape}: {value!r}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
     return array
 
 
-def _per_contact(name, value, n) -> np.ndarray:
-    """A scalar or an (n,) array, returned as a float (n,) array."""
-    array = np.array(value, dtype=float)
+def _per_contact(name, value, n, **limits) -> np.ndarray:
+    """A scalar or an (n,) array in range, returned as a float (n,) array."""
+    array = real_array(name, value, **limits)
     if array.ndim == 0:
         return np.full(n, float(array))
     if array.shape != (n,):
@@ -37,14 +38,12 @@ def _per_contact(name, value, n) -> np.ndarray:
     return array
 
 
-def _per_step(name, value, steps) -> np.ndarray:
+def _per_step(name, value, steps, *, bound) -> np.ndarray:
     """A (3,) vector, or one per step (steps, 3) when `steps` is not None."""
-    array = np.array(value, dtype=float)
+    array = real_array(name, value, low=-bound, high=bound)
     if array.shape != (3,) and (steps is None or array.shape != (steps, 3)):
         expected = "(3,)" if steps is None else f"(3,) or ({steps}, 3)"
         raise ValueError(f"{name} must have shape {expected}, got shape {array.shape}: {value!r}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
     return array
 
 
@@ -59,7 +58,7 @@ def _validated(positions, normals, friction, is_finger, sigma, mass, com, gravit
         raise ValueError(f"positions must have shape {expected}, got shape {positions.shape}")
     n = positions.shape[-2]
     steps = positions.shape[0] if batched else None
-    normals = _finite("normals", normals, shape=positions.shape)
+    normals = _finite("normals", normals, shape=positions.shape, bound=1e100)
     lengths = np.linalg.norm(normals, axis=-1)
     if np.any(lengths < 1e-9):
         index = np.unravel_index(np.argmin(lengths), lengths.shape)
@@ -78,22 +77,18 @@ def _validated(positions, normals, friction, is_finger, sigma, mass, com, gravit
     if n_fingers < 2:
         raise ValueError(f"at least 2 finger contacts are needed, got {n_fingers} "
                          f"(is_finger={is_finger.tolist()})")
-    friction_array = _per_contact("friction", friction, n)
-    if not np.all(np.isfinite(friction_array)) or np.any(friction_array <= 0):
-        raise ValueError(f"friction must be finite and > 0, got {friction!r}")
-    sigma_array = _per_contact("sigma", sigma, n)
-    if (np.any(np.isnan(sigma_array)) or np.any(sigma_array <= 0)
-            or not np.all(np.isfinite(sigma_array[is_finger]))):
-        raise ValueError(f"sigma must be > 0 (and finite for fingers), got {sigma!r}")
-    mass_value = float(mass)
-    if not np.isfinite(mass_value) or mass_value <= 0:
-        raise ValueError(f"mass must be finite and > 0, got {mass!r}")
-    tolerance = float(torque_tolerance)
-    if not np.isfinite(tolerance) or tolerance < 0:
-        raise ValueError(f"torque_tolerance must be finite and >= 0, got {torque_tolerance!r}")
+    friction_array = _per_contact("friction", friction, n, low=0.0, high=MAX_FRICTION,
+                                  open_low=True)
+    sigma_array = _per_contact("sigma", sigma, n, low=0.0, open_low=True, finite=False)
+    if np.any(sigma_array[is_finger] > MAX_FORCE_N):  # extrinsic contacts' sigma is ignored
+        raise ValueError(f"sigma must be in (0, {MAX_FORCE_N:g}] N for the fingers (inf is "
+                         f"allowed for extrinsic contacts, which have no sensor), got {sigma!r}")
+    mass_value = real("mass", mass, low=0.0, high=MAX_MASS_KG, open_low=True)
+    tolerance = real("torque_tolerance", torque_tolerance, low=0.0, high=MAX_FORCE_N)
     fields = dict(positions=positions, normals=normals, friction=friction_array,
-                  is_finger=is_finger, sigma=sigma_array, com=_per_step("com", com, steps),
-                  gravity=_per_step("gravity", gravity, steps))
+                  is_finger=is_finger, sigma=sigma_array,
+                  com=_per_step("com", com, steps, bound=MAX_LENGTH_M),
+                  gravity=_per_step("gravity", gravity, steps, bound=MAX_ACCELERATION))
     for value in fields.values():
         value.setflags(write=False)
     fields["mass"] = mass_value
@@ -170,12 +165,10 @@ class _Contacts:
 
     def check_measured(self, measured) -> np.ndarray:
         """The finger normal-force readings m [N] as an array, or a ValueError."""
-        m = np.array(measured, dtype=float)
+        m = real_array("measured", measured, low=0.0, high=MAX_FORCE_N)
         if m.shape != (self.num_fingers,):
             raise ValueError(f"measured must hold one normal force per finger contact, "
                              f"shape ({self.num_fingers},), got shape {m.shape}: {measured!r}")
-        if not np.all(np.isfinite(m)) or np.any(m < 0):
-            raise ValueError(f"measured forces must be finite and >= 0, got {m.tolist()}")
         return m
 
 

@@ -24,6 +24,7 @@ import dataclasses as dc
 import numpy as np
 from scipy import stats
 
+from geodex_drake.geometry.checks import real
 from geodex_drake.geometry.fe_plane import FEPlane
 
 
@@ -37,10 +38,8 @@ def confidence_scale(confidence: float | None, num_fingers: int) -> float:
     """
     if confidence is None:
         return 1.0
-    p = float(confidence)
-    if not 0.0 < p < 1.0:
-        raise ValueError(f"confidence must be None (the paper's 1 sigma) or a probability "
-                         f"in (0, 1), got {confidence!r}")
+    p = real("confidence (None: the paper's 1 sigma, or a probability)", confidence,
+             low=0.0, high=1.0, open_low=True, open_high=True)
     return float(np.sqrt(stats.chi2.ppf(p, num_fingers)))
 
 

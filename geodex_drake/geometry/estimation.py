@@ -28,16 +28,18 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
-
 import numpy as np
 
+from geodex_drake.geometry.checks import MAX_FORCE_N, real
 from geodex_drake.geometry.contacts import ContactSet
 from geodex_drake.geometry.fe_plane import FEPlane
 
 METHODS = ("projection", "normal_consistent", "extrinsic_qp")
 
-# Relative ridge for the normal-consistent least squares: singular directions of E
-# below sqrt(_RIDGE) of the largest are treated as unseen.
+# Ridge for the normal-consistent least squares: singular directions of E below
+# sqrt(_RIDGE) are treated as unseen. When the normals see no direction of the
+# FE-plane at all (two fingers on one face of a box: their normal components are the
+# same for every equilibrium force), the estimate is the least-norm force f0.
 _RIDGE = 1e-12
 
 
@@ -59,16 +61,16 @@ class LinearEstimator:
               plane: FEPlane | None = None, extrinsic_weight: float = 1.0) -> "LinearEstimator":
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-        if not np.isfinite(extrinsic_weight) or extrinsic_weight <= 0:
-            raise ValueError(f"extrinsic_weight must be finite and > 0, got {extrinsic_weight!r}")
+        real("extrinsic_weight", extrinsic_weight, low=0.0, high=1e12, open_low=True)
         plane = plane if plane is not None else FEPlane.from_contacts(contacts)
         B, f0 = plane.B, plane.f0
         N_f = contacts.measurement_matrix()[:, contacts.finger_indices]
         if method == "normal_consistent":
             E_T = N_f.T @ B                       # (n_f, d): normal components per FE-coordinate
             U, s, Vt = np.linalg.svd(E_T, full_matrices=False)
-            ridge = _RIDGE * (s[0] ** 2 if s.size else 1.0)
-            E_T_pinv = (Vt.T * (s / (s ** 2 + ridge))) @ U.T
+            # E's entries are at most 1 (unit normals, orthonormal B): an absolute ridge.
+            seen = np.where(s > np.sqrt(_RIDGE), s / (s ** 2 + _RIDGE), 0.0)
+            E_T_pinv = (Vt.T * seen) @ U.T
             K = B @ E_T_pinv
             b = f0 - K @ (N_f.T @ f0)
         else:
@@ -85,12 +87,12 @@ class LinearEstimator:
         # The checks of ContactSet.check_measured on Python floats (a few us less per
         # call than numpy's reductions on a tiny array); any doubt goes through it.
         try:
-            m = np.asarray(measured, dtype=float)
-            values = m.tolist()
+            m = np.asarray(measured)
+            values = m.tolist() if m.dtype.kind in "iuf" else None
         except (TypeError, ValueError):
             values = None
         if (values is None or m.shape != self.K.shape[1:] or not min(values, default=0.0) >= 0.0
-                or not math.isfinite(sum(values))):
+                or not max(values, default=0.0) <= MAX_FORCE_N or math.isnan(sum(values))):
             m = self.contacts.check_measured(measured)  # raises the ValueError
         return (self.K @ m + self.b).reshape(-1, 3)
 
