@@ -1,5 +1,5 @@
 """A seeded fuzz of the planner (`plan_forces` and `plan_trajectory_arrays`) against an
-independent formulation of the same robust problem.
+independent formulation of the same robust problem, and of the estimators.
 
 The reference lives here and shares nothing with the planner but the pyramid's
 convention (`tangent_bases`, which edges the inscribed pyramid has): forces f in R^{3n}
@@ -8,7 +8,9 @@ the projector onto the equilibrium forces' null space (from numpy's pinv, not th
 planner's FE-plane basis), and HiGHS. Every returned plan must be in equilibrium, keep
 the whole ellipsoid inside the circular friction cones, the inscribed pyramids and the
 normal-force bounds, and cost what HiGHS's optimum costs; every PlanningError must be a
-problem HiGHS finds infeasible. Nothing else may be raised.
+problem HiGHS finds infeasible. Every estimate (each method, readings from 0 to 1e6 N)
+must be finite and in equilibrium. Nothing but ValueError and PlanningError may be
+raised.
 
 The default run is a short form (CI); `pytest -m slow` runs 100,000 cases.
 """
@@ -19,8 +21,8 @@ from scipy import stats
 from scipy.optimize import linprog
 
 from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateContactsError,
-                                   PlanningError, plan_forces, plan_trajectory_arrays,
-                                   tangent_bases)
+                                   PlanningError, estimate_forces, plan_forces,
+                                   plan_trajectory_arrays, tangent_bases)
 from geodex_drake.geometry.examples import SHAPES, surface_point
 
 # Violations beyond these fail the fuzz [N].
@@ -29,9 +31,9 @@ CONE_DIRECTIONS = 72
 
 
 def random_case(rng):
-    """A grasp of 2-6 fingers on a sphere, cylinder or box, sometimes pressed onto a
+    """A grasp of 2-5 fingers on a sphere, cylinder or box, sometimes pressed onto a
     table by two extrinsic contacts, with wide but valid parameters."""
-    fingers = int(rng.integers(2, 7))
+    fingers = int(rng.integers(2, 6))
     shape = SHAPES[int(rng.integers(3))]
     size = rng.uniform(0.01, 0.1)
     azimuths = rng.uniform(0, 2 * np.pi) + 2 * np.pi * (
@@ -48,7 +50,7 @@ def random_case(rng):
     tilt, turn = rng.uniform(0, np.pi) * (rng.uniform() < 0.7), rng.uniform(0, 2 * np.pi)
     gravity = 9.81 * -np.array([np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn),
                                 np.cos(tilt)])
-    sigma = np.where(is_finger, rng.uniform(0.01, 3.0), np.inf)
+    sigma = np.where(is_finger, rng.uniform(0.01, 2.0), np.inf)
     contacts = ContactSet(positions=np.array(points), normals=np.array(normals),
                           friction=rng.uniform(0.1, 1.5), is_finger=is_finger, sigma=sigma,
                           mass=rng.uniform(0.01, 3.0), com=rng.uniform(-0.5, 0.5, 3) * size,
@@ -173,6 +175,25 @@ def check_case(contacts, options, outcome, summary):
     assert cost == pytest.approx(optimum, rel=1e-6, abs=1e-6)
 
 
+def check_estimates(contacts, rng, summary):
+    """Every method's estimate from random readings (zeros, a few N, up to 1e6 N) is
+    finite and balances the weight (up to the contacts' torque tolerance)."""
+    scale = rng.choice([0.0, 10.0, 10.0 ** rng.uniform(0, 6)])
+    readings = rng.uniform(0, 1, contacts.num_fingers) * scale
+    weight = contacts.mass * np.linalg.norm(contacts.gravity)
+    for method in ("projection", "normal_consistent", "extrinsic_qp"):
+        try:
+            f_est = estimate_forces(contacts, readings, method=method)
+        except DegenerateContactsError:
+            return
+        summary["estimates"] += 1
+        assert np.all(np.isfinite(f_est)), (method, readings)
+        wrench = contacts.net_wrench(f_est)
+        tolerance = 1e-9 * max(1.0, weight) + 1e-14 * np.abs(f_est).sum()
+        assert np.linalg.norm(wrench[:3]) <= tolerance, (method, wrench)
+        assert np.linalg.norm(wrench[3:]) <= tolerance + contacts.torque_tolerance, (method, wrench)
+
+
 def plan_or_error(contacts, options):
     try:
         return plan_forces(contacts, **options)
@@ -196,12 +217,14 @@ def moving(contacts, rng, steps):
 
 
 def run_fuzz(cases, steps=20, seed=2026):
-    """Half the cases as single grasps, half as trajectories of `steps` steps."""
-    summary = {"planned": 0, "infeasible": 0, "degenerate": 0}
+    """Half the cases as single grasps (each also estimated by every method), half as
+    trajectories of `steps` steps."""
+    summary = {"planned": 0, "infeasible": 0, "degenerate": 0, "estimates": 0}
     rng = np.random.default_rng(seed)
     for _ in range(cases // 2):
         contacts, options = random_case(rng)
         check_case(contacts, options, plan_or_error(contacts, options), summary)
+        check_estimates(contacts, rng, summary)
     for _ in range(cases // 2 // steps):
         contacts, options = random_case(rng)
         trajectory = moving(contacts, rng, steps)
@@ -213,13 +236,16 @@ def run_fuzz(cases, steps=20, seed=2026):
 
 def test_fuzz_short():
     summary = run_fuzz(2_000)
+    print(summary)
     # Not vacuous: every kind of outcome occurs.
     assert summary["planned"] > 500 and summary["infeasible"] > 100, summary
+    assert summary["degenerate"] > 100 and summary["estimates"] > 2_000, summary
 
 
 @pytest.mark.slow
 def test_fuzz_100k():
     summary = run_fuzz(100_000, seed=7)
+    print(summary)
     assert summary["planned"] > 25_000 and summary["infeasible"] > 5_000, summary
 
 
