@@ -85,6 +85,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
             params=params, object_params=object_params, num_extrinsic=num_extrinsic))
         builder.Connect(sensor.get_finger_forces_output_port(),
                         system.get_finger_forces_input_port())
+        builder.Connect(sensor.get_saturated_output_port(), system.get_saturated_input_port())
         _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
                           planned_extrinsic)
         return system

@@ -55,7 +55,10 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
           W [m] (the fingertip origin when it reads nothing).
       tactile_sensor.contact_normals_W: (4 * 3,) the unit contact normal per fingertip,
           in W.
-      tactile_sensor.in_contact: (4,) 1 where the fingertip reads a force, else 0.
+      tactile_sensor.in_contact: (4,) 1 where a taxel of the fingertip reads at least its
+          activation threshold (a hysteresis residual below it is none), else 0.
+      tactile_sensor.saturated: (4,) 1 where a taxel of the fingertip reads at its
+          saturation level, else 0.
       tactile_sensor.true_contact_forces_W: (4 * 3,) ground truth: the net contact force
           each fingertip applies, in W [N].
       tactile_sensor.true_finger_forces: (4,) ground truth: the error-free normal force
@@ -64,6 +67,10 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
       force_estimator.estimated_forces_W: (3 (4 + E),) the estimated force at each
           finger (zero where it does not touch), then at each extrinsic contact, in W [N].
       force_estimator.status: (1,) a Status (systems.common).
+      force_estimator.saturated_fingers: (4,) 1 for each touching grasp finger whose
+          reading is saturated (status SATURATED), else 0.
+      force_estimator.missing_fingers: (4,) 1 for each grasp finger that does not touch,
+          else 0.
       raw_forces.estimated_forces_W, raw_forces.status: the same from the raw readings
           along the measured normals (the baseline).
       force_planner.desired_forces_W: (3 (4 + E),) the planned force, in W [N].
@@ -118,11 +125,14 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
             plant.get_contact_results_output_port(), scene_graph.get_query_output_port(),
             sensor.get_taxel_forces_output_port(), sensor.get_finger_forces_output_port(),
             sensor.get_contact_points_output_port(), sensor.get_contact_normals_output_port(),
-            sensor.get_in_contact_output_port(), sensor.get_true_contact_forces_output_port(),
+            sensor.get_in_contact_output_port(), sensor.get_saturated_output_port(),
+            sensor.get_true_contact_forces_output_port(),
             sensor.get_true_finger_forces_output_port(),
             systems.object_pose.get_pose_output_port(),
             systems.force_estimator.get_estimated_forces_output_port(),
             systems.force_estimator.get_status_output_port(),
+            systems.force_estimator.get_saturated_fingers_output_port(),
+            systems.force_estimator.get_missing_fingers_output_port(),
             systems.raw_forces.get_estimated_forces_output_port(),
             systems.raw_forces.get_status_output_port(),
             systems.force_planner.get_desired_forces_output_port(),

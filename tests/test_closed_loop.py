@@ -72,14 +72,14 @@ def pinch():
     return pinch_positions()
 
 
-def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1):
+def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1, tactile=None):
     """Simulates the pinch from the hand's positions q; returns the logged times and data."""
     builder = DiagramBuilder()
     plant = make_plant(builder, SPHERE_CENTER)
     object_params = ObjectParams(mass=0.082, finger_friction=0.8)
     systems = AddGeodexControl(
         builder, plant, object_body=plant.GetBodyByName("sphere"), object_params=object_params,
-        tactile=TactileSensorParams(), estimator=ForceEstimatorParams(fingers=FINGERS),
+        tactile=TactileSensorParams() if tactile is None else tactile, estimator=ForceEstimatorParams(fingers=FINGERS),
         planner=ForcePlannerParams(fingers=FINGERS, sigma=0.1, min_force=1.0),
         admittance=AdmittanceParams(fingers=FINGERS, stiffness=stiffness, closing_force=0.5))
     gravity = builder.AddSystem(GravityCompensation(plant))
@@ -99,7 +99,11 @@ def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1):
     for name, port in [("desired", systems.force_planner.get_desired_forces_output_port()),
                        ("planner_status", systems.force_planner.get_status_output_port()),
                        ("estimated", systems.force_estimator.get_estimated_forces_output_port()),
-                       ("status", systems.force_estimator.get_status_output_port())]:
+                       ("status", systems.force_estimator.get_status_output_port()),
+                       ("saturated_fingers",
+                        systems.force_estimator.get_saturated_fingers_output_port()),
+                       ("true", systems.tactile_sensor.get_true_finger_forces_output_port()),
+                       ("readings", systems.tactile_sensor.get_finger_forces_output_port())]:
         logs[name] = builder.AddSystem(VectorLogSink(port.size(), publish_period=0.01))
         builder.Connect(port, logs[name].get_input_port())
     diagram = builder.Build()
@@ -151,3 +155,19 @@ def test_zero_gain_does_not_converge(pinch, converged):
     planned = converged[1]["desired"][-1]
     times, data = run_pinch(pinch, stiffness=1e9)
     assert force_error(times, data, after=2.0, desired=planned) > 0.3
+
+
+def test_a_saturated_pinch_is_reported_and_the_simulation_goes_on(pinch):
+    """A 0.02 N taxel saturation: the fingers squeeze on readings of a few hundredths of a
+    newton; the estimator reports SATURATED, naming both pinching fingers, and estimates."""
+    times, data = run_pinch(pinch, duration=1.0, tactile=TactileSensorParams(saturation=0.02))
+    assert times[-1] == pytest.approx(1.0)
+    late = times >= 0.5
+    touching = data["true"][late][:, :2].min(axis=1) > 1.0
+    assert touching.sum() > 20
+    readings = data["readings"][late][touching][:, :2]
+    assert readings.max() < 0.2  # a handful of taxels at 0.02 N
+    assert np.all(data["status"][late][touching] == Status.SATURATED)
+    np.testing.assert_array_equal(data["saturated_fingers"][late][touching],
+                                  np.tile([1, 1, 0, 0], (touching.sum(), 1)))
+    assert np.all(np.isfinite(data["estimated"]))

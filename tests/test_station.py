@@ -19,9 +19,11 @@ OUTPUT_PORTS = {
     "plant.state", "plant.body_poses", "plant.contact_results", "scene_graph.query",
     "tactile_sensor.taxel_forces", "tactile_sensor.finger_forces",
     "tactile_sensor.contact_points_W", "tactile_sensor.contact_normals_W",
-    "tactile_sensor.in_contact", "tactile_sensor.true_contact_forces_W",
+    "tactile_sensor.in_contact", "tactile_sensor.saturated",
+    "tactile_sensor.true_contact_forces_W",
     "tactile_sensor.true_finger_forces", "object_pose.X_WB",
     "force_estimator.estimated_forces_W", "force_estimator.status",
+    "force_estimator.saturated_fingers", "force_estimator.missing_fingers",
     "raw_forces.estimated_forces_W", "raw_forces.status",
     "force_planner.desired_forces_W", "force_planner.margin", "force_planner.status",
     "admittance_controller.hand_desired_state"}

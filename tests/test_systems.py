@@ -144,6 +144,104 @@ def test_estimator_reports_degenerate_contacts():
     assert np.all(np.isfinite(update.get_vector(0).value()))
 
 
+def test_estimator_reports_a_saturated_finger_and_still_estimates():
+    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+    ok_forces, ok_status = estimator.estimate(context)  # `saturated` unconnected: as before
+    assert ok_status == Status.OK
+    # The index reads at its saturation level, and so does the ring, which does not touch.
+    estimator.get_saturated_input_port().FixValue(context, [0.0, 1.0, 0.0, 1.0])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    assert update.get_vector(1).value()[0] == Status.SATURATED
+    np.testing.assert_allclose(update.get_vector(0).value(), ok_forces, atol=1e-12)
+    context.SetDiscreteState(update)
+    np.testing.assert_array_equal(estimator.get_saturated_fingers_output_port().Eval(context),
+                                  [0, 1, 0, 0])
+    assert estimator.get_status_output_port().Eval(context)[0] == Status.SATURATED
+    # No finger saturated: OK, no flags.
+    estimator.get_saturated_input_port().FixValue(context, [0.0, 0.0, 0.0, 1.0])
+    context.SetDiscreteState(estimator.EvalUniquePeriodicDiscreteUpdate(context))
+    assert estimator.get_status_output_port().Eval(context)[0] == Status.OK
+    np.testing.assert_array_equal(estimator.get_saturated_fingers_output_port().Eval(context), 0)
+    # The raw baseline reports it too.
+    raw = ForceEstimator(params=ForceEstimatorParams(method="raw"), object_params=OBJECT)
+    raw_context = raw.CreateDefaultContext()
+    fix_contacts(raw, raw_context)
+    raw.get_saturated_input_port().FixValue(raw_context, [1.0, 0.0, 0.0, 0.0])
+    assert raw.estimate(raw_context)[1] == Status.SATURATED
+
+
+def test_estimator_too_few_and_degenerate_come_before_saturated():
+    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+    estimator.get_saturated_input_port().FixValue(context, [0.0, 1.0, 0.0, 0.0])
+    estimator.get_in_contact_input_port().FixValue(context, [0.0, 1.0, 0.0, 0.0])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    assert update.get_vector(1).value()[0] == Status.TOO_FEW_CONTACTS
+    context.SetDiscreteState(update)
+    np.testing.assert_array_equal(estimator.get_saturated_fingers_output_port().Eval(context),
+                                  [0, 1, 0, 0])
+    # All on one line (the touching fingers' points on the x axis of W, the COM off it).
+    points = np.array([[0.04, 0, 0], [-0.04, 0, 0], [0, 0, 0], [0, 0, 0]])
+    normals = np.array([[-1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0]], dtype=float)
+    estimator.get_contact_points_input_port().FixValue(context, points.ravel())
+    estimator.get_contact_normals_input_port().FixValue(context, normals.ravel())
+    estimator.get_in_contact_input_port().FixValue(context, [1.0, 1.0, 0.0, 0.0])
+    estimator.get_X_WO_input_port().FixValue(context, RigidTransform([0.0, 0.02, 0.0]))
+    assert estimator.estimate(context)[1] == Status.DEGENERATE
+
+
+def test_estimator_names_the_grasp_fingers_that_lost_contact():
+    estimator = ForceEstimator(params=ForceEstimatorParams(fingers=["thumb", "index", "middle"]),
+                               object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    missing = estimator.get_missing_fingers_output_port()
+    np.testing.assert_array_equal(missing.Eval(context), [1, 1, 1, 0])  # nothing touches yet
+    fix_contacts(estimator, context)
+
+    def update(in_contact):
+        estimator.get_in_contact_input_port().FixValue(context, in_contact)
+        context.SetDiscreteState(estimator.EvalUniquePeriodicDiscreteUpdate(context))
+        return estimator.get_status_output_port().Eval(context)[0], missing.Eval(context)
+
+    status, lost = update(IN_CONTACT)
+    assert status == Status.OK
+    np.testing.assert_array_equal(lost, 0)
+    # The hand lifts off the object: too few contacts, not degenerate, and which fingers.
+    status, lost = update([0.0, 1.0, 0.0, 0.0])
+    assert status == Status.TOO_FEW_CONTACTS
+    np.testing.assert_array_equal(lost, [1, 0, 1, 0])
+    status, lost = update([0.0, 0.0, 0.0, 1.0])  # the ring is not in the grasp
+    assert status == Status.TOO_FEW_CONTACTS
+    np.testing.assert_array_equal(lost, [1, 1, 1, 0])
+    # A 4-finger grasp whose ring finger does not touch: three hold, the ring is named.
+    four = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    four_context = four.CreateDefaultContext()
+    fix_contacts(four, four_context)
+    four_context.SetDiscreteState(four.EvalUniquePeriodicDiscreteUpdate(four_context))
+    assert four.get_status_output_port().Eval(four_context)[0] == Status.OK
+    np.testing.assert_array_equal(four.get_missing_fingers_output_port().Eval(four_context),
+                                  [0, 0, 0, 1])
+    np.testing.assert_array_equal(estimator.get_estimated_forces_output_port().Eval(context), 0)
+
+
+def test_planner_reports_a_lift_off_as_too_few_contacts_and_holds_its_plan():
+    planner = ForcePlanner(params=ForcePlannerParams(), object_params=OBJECT)
+    context = planner.CreateDefaultContext()
+    fix_contacts(planner, context, with_readings=False)
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    assert planner.get_status_output_port().Eval(context)[0] == Status.OK
+    plan = planner.get_desired_forces_output_port().Eval(context).copy()
+    P, _ = world()
+    planner.get_contact_points_input_port().FixValue(context, (P + [0, 0, 0.05]).ravel())
+    planner.get_in_contact_input_port().FixValue(context, [1.0, 0.0, 0.0, 0.0])
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    assert planner.get_status_output_port().Eval(context)[0] == Status.TOO_FEW_CONTACTS
+    np.testing.assert_array_equal(planner.get_desired_forces_output_port().Eval(context), plan)
+
+
 def test_estimator_with_extrinsic_contacts_equals_the_geometry():
     params = ForceEstimatorParams(method="extrinsic_qp", extrinsic_weight=4.0,
                                   fingers=["thumb", "index"])

@@ -22,9 +22,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 import geodex_drake
+from geodex_drake import ForceEstimator, ForceEstimatorParams
 from geodex_drake.models import PLANT_CONFIG, ConfigurePackageMap, LoadDirectives
 from geodex_drake.models.taxels import FINGERS, TaxelLayout, capsule_distance_and_normal
 from geodex_drake.sensing import NUM_DRAWS_PER_TAXEL
+from geodex_drake.systems.common import ObjectParams, Status
 from geodex_drake.systems.tactile_sensor import (
     TAXELS_PER_FINGER,
     AddTactileRandomSources,
@@ -244,7 +246,11 @@ def test_threshold_hysteresis_and_saturation_are_visible(hydroelastic):
     y_released = sensor.get_taxel_forces_output_port().Eval(context)
     np.testing.assert_allclose(y_released[f >= 0.3], 0.1 * (1 - 0.01 / 0.05), rtol=1e-12)
     np.testing.assert_array_equal(y_released[f < 0.3], 0.0)
-    assert sensor.get_in_contact_output_port().Eval(context)[INDEX] == 1.0  # the illusion
+    # a phantom reading (0.08 N a taxel) below the threshold (0.3 N) is no contact
+    phantom = sensor.get_finger_forces_output_port().Eval(context)[INDEX]
+    assert phantom == pytest.approx(0.08 * np.count_nonzero(f >= 0.3), rel=1e-12)
+    assert phantom > 0.3
+    assert sensor.get_in_contact_output_port().Eval(context)[INDEX] == 0.0
     assert sensor.get_true_finger_forces_output_port().Eval(context)[INDEX] == 0.0
     for _ in range(4):
         _step(sensor, context)
@@ -257,6 +263,86 @@ def test_threshold_hysteresis_and_saturation_are_visible(hydroelastic):
     y = clipped.get_taxel_forces_output_port().Eval(clipped_context)
     np.testing.assert_array_equal(y, np.minimum(f, 0.5))
     assert (f > 0.5).any()
+
+
+def test_after_a_release_the_phantom_is_no_contact_and_is_gone_after_T(hydroelastic):
+    """Default parameters (T = 1 s), random draws: released from the press, the index reads
+    its hysteresis offsets, decaying; in_contact is 1 exactly where a taxel reads at least its
+    threshold (for these draws: never), and from T on every reading is exactly 0."""
+    sensor, context = hydroelastic.sensor(TactileSensorParams())
+    rng = np.random.default_rng(0)
+    sensor.get_taxel_parameter_draws_input_port().FixValue(
+        context, rng.uniform(size=NUM_DRAWS_PER_TAXEL * K * N))
+
+    def step():
+        sensor.get_noise_draws_input_port().FixValue(context, rng.normal(size=K * N))
+        _step(sensor, context)
+        return (sensor.get_taxel_forces_output_port().Eval(context).reshape(K, N),
+                sensor.get_in_contact_output_port().Eval(context))
+
+    for _ in range(30):
+        _, in_contact = step()
+    np.testing.assert_array_equal(in_contact, [0, 1, 0, 0])
+    hydroelastic.fix(sensor, context, ContactResults())
+    threshold = sensor.taxel_parameters(context).threshold
+    phantom = []
+    for _ in range(100):  # T / period
+        taxels, in_contact = step()
+        np.testing.assert_array_equal(in_contact, (taxels >= threshold).any(axis=1) & (
+            taxels > 0).any(axis=1))
+        assert in_contact[INDEX] == 0.0
+        phantom.append(taxels[INDEX].sum())
+    assert phantom[0] > 0.25 and phantom[49] > 0.15  # 10 ms and 0.5 s after the release
+    assert not step()[0].any()  # gone after T
+    assert sensor.get_true_finger_forces_output_port().Eval(context)[INDEX] == 0.0
+
+
+@pytest.mark.parametrize("saturation, saturated", [(0.02, True), (20.0, False)])
+def test_a_saturated_fingertip_is_flagged_and_the_estimator_says_so(hydroelastic, saturation,
+                                                                    saturated):
+    """The press (about 4 N on the index fingertip), default error model: with a 0.02 N
+    saturation every loaded taxel reads 0.02 N, the sensor flags the index, and an estimator
+    fed the index's reading in a thumb-index pinch reports SATURATED with the index; with the
+    default 20 N saturation (the negative control), no flag and OK."""
+    sensor, context = hydroelastic.sensor(TactileSensorParams(saturation=saturation))
+    _step(sensor, context)
+    out = _read(sensor, context)
+    flags = sensor.get_saturated_output_port().Eval(context)
+    truth = out["true_finger_forces"][INDEX]
+    reading = out["finger_forces"][INDEX]
+    assert truth > 3.5
+    taxels = out["taxel_forces"].reshape(K, N)[INDEX]
+    np.testing.assert_array_equal(out["in_contact"], [0, 1, 0, 0])  # 0.02 N is a load here
+    if saturated:
+        np.testing.assert_array_equal(flags, [0, 1, 0, 0])
+        np.testing.assert_array_equal(taxels[taxels > 0], 0.02)
+        assert reading < 0.05 * truth
+    else:
+        np.testing.assert_array_equal(flags, 0.0)
+        assert reading == pytest.approx(truth, rel=0.25)
+    # A pinch of a sphere across y (thumb at -y, index at +y), the index reading this one.
+    estimator = ForceEstimator(params=ForceEstimatorParams(fingers=["thumb", "index"]),
+                               object_params=ObjectParams(mass=0.082, finger_friction=0.8))
+    estimator_context = estimator.CreateDefaultContext()
+    points = np.zeros((K, 3))
+    points[:2] = [[0, -0.03, 0], [0, 0.03, 0]]
+    normals = np.tile([1.0, 0, 0], (K, 1))
+    normals[:2] = [[0, 1, 0], [0, -1, 0]]
+    estimator.get_finger_forces_input_port().FixValue(estimator_context, [truth, reading, 0, 0])
+    estimator.get_contact_points_input_port().FixValue(estimator_context, points.ravel())
+    estimator.get_contact_normals_input_port().FixValue(estimator_context, normals.ravel())
+    estimator.get_in_contact_input_port().FixValue(estimator_context, [1.0, 1.0, 0, 0])
+    estimator.get_X_WO_input_port().FixValue(estimator_context, RigidTransform())
+    estimator.get_saturated_input_port().FixValue(estimator_context, flags)
+    estimator_context.SetDiscreteState(
+        estimator.EvalUniquePeriodicDiscreteUpdate(estimator_context))
+    status = estimator.get_status_output_port().Eval(estimator_context)[0]
+    assert status == (Status.SATURATED if saturated else Status.OK)
+    np.testing.assert_array_equal(
+        estimator.get_saturated_fingers_output_port().Eval(estimator_context),
+        [0, 1, 0, 0] if saturated else 0.0)
+    forces = estimator.get_estimated_forces_output_port().Eval(estimator_context)
+    assert np.all(np.isfinite(forces)) and np.linalg.norm(forces) > 0  # still estimated
 
 
 def test_default_error_model_stays_near_the_truth(hydroelastic):
@@ -306,6 +392,7 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
                "contact_points_W": (sensor.get_contact_points_output_port(), 3 * K),
                "contact_normals_W": (sensor.get_contact_normals_output_port(), 3 * K),
                "in_contact": (sensor.get_in_contact_output_port(), K),
+               "saturated": (sensor.get_saturated_output_port(), K),
                "true_contact_forces_W": (sensor.get_true_contact_forces_output_port(), 3 * K),
                "true_finger_forces": (sensor.get_true_finger_forces_output_port(), K)}
     assert sensor.num_input_ports() == len(inputs)

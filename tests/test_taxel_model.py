@@ -18,8 +18,10 @@ from geodex_drake.sensing import (
     map_taxel_parameter_draws,
     nearest_taxels,
     point_contact_weights,
+    saturated_taxels,
     spread_point_force_on_taxels,
     taxel_summary,
+    touching_taxels,
 )
 
 LAYOUT = TaxelLayout.load()
@@ -198,7 +200,7 @@ def test_summary_centre_of_pressure_and_normal_in_world():
     readings = np.zeros((2, N))
     readings[0, PAD] = 2.0
     readings[0, APEX] = 2.0
-    total, p_WC, n_W, in_contact = taxel_summary(readings, R_WF, p_WF, LAYOUT)
+    total, p_WC, n_W = taxel_summary(readings, R_WF, p_WF, LAYOUT)
     np.testing.assert_allclose(total, [4.0, 0.0])
     p_FC = 0.5 * (LAYOUT.positions[PAD] + LAYOUT.positions[APEX])
     np.testing.assert_allclose(p_WC[0], p_WF[0] + R_WF[0] @ p_FC, atol=1e-15)
@@ -206,7 +208,6 @@ def test_summary_centre_of_pressure_and_normal_in_world():
     np.testing.assert_allclose(n_W[0], R_WF[0] @ n_F / np.linalg.norm(n_F), atol=1e-15)
     np.testing.assert_allclose(p_WC[1], p_WF[1])  # reads nothing: Fo
     np.testing.assert_allclose(n_W[1], [1.0, 0.0, 0.0])  # and the pad normal +x of F
-    np.testing.assert_array_equal(in_contact, [1.0, 0.0])
     assert np.all(np.isfinite(p_WC)) and np.all(np.isfinite(n_W))
 
 
@@ -307,6 +308,30 @@ def test_saturation_clips_at_the_calibrated_limit():
     off, _ = apply_error_model(forces, 0 * forces, 0 * forces, _parameters(forces.shape),
                                noise, 0.01, _only("noise"))
     np.testing.assert_allclose(off, forces + 0.06)
+
+
+def test_a_reading_touches_from_its_threshold_and_saturates_at_the_limit():
+    readings = np.array([0.0, 0.15, 0.2999, 0.3, 2.0, 20.0])
+    params = _parameters(readings.shape, threshold=0.3)
+    np.testing.assert_array_equal(
+        touching_taxels(readings, params, ErrorModelSettings()),
+        [False, False, False, True, True, True])  # 0.15: a hysteresis residual, no contact
+    np.testing.assert_array_equal(
+        touching_taxels(readings, params, ErrorModelSettings(threshold=False)),
+        [False, True, True, True, True, True])
+    np.testing.assert_array_equal(  # a load clipped below its threshold reads S, and touches
+        touching_taxels(readings, params, ErrorModelSettings(saturation_level=0.02)),
+        [False, True, True, True, True, True])
+    assert not touching_taxels(readings, params, ErrorModelSettings(
+        saturation=False, saturation_level=0.02))[1]
+    zero = _parameters(readings.shape, threshold=0.0)  # theta 0: any reading > 0, not 0 itself
+    assert touching_taxels(readings, zero, ErrorModelSettings()).tolist() == [False] + [True] * 5
+    np.testing.assert_array_equal(saturated_taxels(readings, ErrorModelSettings()),
+                                  [False] * 5 + [True])
+    np.testing.assert_array_equal(
+        saturated_taxels(readings, ErrorModelSettings(saturation_level=0.3)),
+        [False, False, False, True, True, True])
+    assert not saturated_taxels(readings, ErrorModelSettings(saturation=False)).any()
 
 
 @pytest.mark.parametrize("error, mismatch, expected", [

@@ -8,6 +8,8 @@ from geodex_drake.sensing.error_model import (
     TaxelErrorParameters,
     apply_error_model,
     map_taxel_parameter_draws,
+    saturated_taxels,
+    touching_taxels,
 )
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
@@ -30,6 +32,8 @@ __all__ = [
     "nearest_taxels",
     "map_taxel_parameter_draws",
     "point_contact_weights",
+    "saturated_taxels",
     "spread_point_force_on_taxels",
     "taxel_summary",
+    "touching_taxels",
 ]

@@ -25,6 +25,18 @@ hysteresis memory r_i (state), a standard normal draw z_i and the time step dt, 
 Each step can be switched off (``ErrorModelSettings``): off, step 1 keeps x_i = f_i, step 2
 activates every loaded taxel (x_i > 0), step 3 keeps r_i = 0, steps 4 and 5 do nothing; with all
 off, y_i = f_i exactly.
+
+What a reading tells, from the readings and the calibration alone (``touching_taxels``,
+``saturated_taxels``):
+  touching    y_i >= min(theta_i, S) (y_i > 0 with the threshold off; theta_i alone with
+              saturation off): a fresh load reads at least theta_i (step 2), or S if
+              clipped (step 5), so a reading below both is a residual of step 3 (a phantom,
+              left on release) and is no contact. A residual above its taxel's threshold
+              (h_i > theta_i: with the paper's ranges 1 taxel in 16, for at most
+              (1 - theta_i / h_i) T <= T / 2 after the release) cannot be told from a load; nor,
+              noise aside, a residual within a few sigma_i of theta_i.
+  saturated   y_i >= S (with saturation on): step 5 clipped the reading, whose load is
+              then unknown beyond S.
 """
 
 import dataclasses as dc
@@ -111,3 +123,28 @@ def apply_error_model(ideal_forces, mismatch, residual, parameters: TaxelErrorPa
     if settings.saturation:
         y = np.minimum(y, settings.saturation_level)
     return y, new_residual
+
+
+def touching_taxels(readings, parameters: TaxelErrorParameters,
+                    settings: ErrorModelSettings) -> np.ndarray:
+    """Which taxels sense a contact (bool, the readings' shape): a reading y [N] at least the
+    least a load can read, the taxel's activation threshold (or the saturation level S, if
+    lower: a clipped load reads S); any reading > 0 with the threshold off. A hysteresis
+    residual below that (a phantom reading after the release) is no contact."""
+    y = np.asarray(readings, dtype=float)
+    if not settings.threshold:
+        return y > 0.0
+    least = parameters.threshold
+    if settings.saturation:
+        least = np.minimum(least, settings.saturation_level)
+    return (y > 0.0) & (y >= least)
+
+
+def saturated_taxels(readings, settings: ErrorModelSettings) -> np.ndarray:
+    """Which taxels read at the saturation level S (bool, the readings' shape): their reading
+    before saturation was at least S, and saturation clipped it to S. None with saturation
+    off."""
+    y = np.asarray(readings, dtype=float)
+    if settings.saturation:
+        return y >= settings.saturation_level
+    return np.zeros(y.shape, dtype=bool)

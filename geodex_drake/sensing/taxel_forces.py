@@ -175,7 +175,8 @@ def taxel_summary(readings, R_WF, p_WF, layout: TaxelLayout):
     Returns finger_forces (k,) = sum of readings [N]; p_WC_W (k, 3) the reading-weighted mean
     taxel position [m] (Fo when a finger reads nothing); n_W (k, 3) the normalised
     reading-weighted mean taxel normal, pointing out of the skin (+x of F, the pad normal, when
-    a finger reads nothing or the mean vanishes); in_contact (k,) 1.0 where the sum > 0.
+    a finger reads nothing or the mean vanishes). Whether a finger touches is not its reading
+    being > 0 (a hysteresis residual reads after the release): see error_model.touching_taxels.
     """
     readings = np.asarray(readings, dtype=float)
     R_WF = np.asarray(R_WF, dtype=float)
@@ -191,4 +192,4 @@ def taxel_summary(readings, R_WF, p_WF, layout: TaxelLayout):
                    n_sum_F / np.where(length > 0, length, 1.0)[:, None], pad)
     p_WC = p_WF + np.einsum("kij,kj->ki", R_WF, p_FC)
     n_W = np.einsum("kij,kj->ki", R_WF, n_F)
-    return total, p_WC, n_W, reading.astype(float)
+    return total, p_WC, n_W

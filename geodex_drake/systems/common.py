@@ -31,6 +31,8 @@ class Status(enum.IntEnum):
     DEGENERATE = 2         # the contacts cannot balance the weight (e.g. all on one line)
     INFEASIBLE = 3         # no robust plan (ForcePlanner); the last good plan is held
     NOT_PLANNED = 4        # no plan yet
+    SATURATED = 5          # a touching grasp finger's reading is saturated (ForceEstimator);
+                           # the estimate is produced, from readings below the true load
 
 
 @dc.dataclass

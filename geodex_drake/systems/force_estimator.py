@@ -10,7 +10,8 @@ from geodex_drake.geometry import DegenerateContactsError, EstimatorCache
 from geodex_drake.geometry.estimation import METHODS
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
-                                         check_positive, make_contact_set, scatter_forces)
+                                         check_positive, make_contact_set, scatter_forces,
+                                         touching_fingers)
 
 ESTIMATOR_METHODS = METHODS + ("raw",)
 
@@ -39,11 +40,14 @@ class ForceEstimator(ContactInputs, LeafSystem):
         - contact_normals_W
         - in_contact
         - X_WO
+        - saturated (optional)
         - extrinsic_points_W (when num_extrinsic > 0)
         - extrinsic_normals_W (when num_extrinsic > 0)
         output_ports:
         - estimated_forces_W
         - status
+        - saturated_fingers
+        - missing_fingers
 
     finger_forces: (4,) each fingertip's raw normal force reading [N].
     contact_points_W: (4*3,) each fingertip's centre of pressure in W [m].
@@ -51,15 +55,28 @@ class ForceEstimator(ContactInputs, LeafSystem):
     in_contact: (4,) 1 where the finger touches, else 0.
     X_WO: the object's pose in W (RigidTransform; motion capture on hardware, the plant
         in simulation), which places its COM.
+    saturated: (4,) 1 where a fingertip's reading is saturated (TactileSensorModel's
+        `saturated`), else 0. Optional: unconnected, no finger is saturated.
     extrinsic_points_W, extrinsic_normals_W: (3 num_extrinsic,) contacts with the
         environment (no sensor), e.g. the pivot on the table [m], normals into the object.
     estimated_forces_W: (3 (4 + num_extrinsic),) the estimated force ON the object at each
         finger (zero for a finger that does not touch or is not in the grasp), then at
         each extrinsic contact, in W [N]. It balances the object's weight exactly.
-    status: (1,) a `Status`: OK; TOO_FEW_CONTACTS (fewer than two fingers touch) or
-        DEGENERATE (the contacts cannot balance the weight): then the output is the raw
-        readings along the normals, so that a controller does not push a lone finger
-        ever harder against a zero estimate.
+    status: (1,) a `Status`, the first of these that holds:
+        TOO_FEW_CONTACTS: fewer than two grasp fingers touch (e.g. the hand lifted off
+            the object; missing_fingers says which);
+        DEGENERATE: the touching fingers' contacts cannot balance the weight;
+            for both, the output is the raw readings along the normals, so that a
+            controller does not push a lone finger ever harder against a zero estimate;
+        SATURATED: a touching grasp finger's reading is saturated (saturated_fingers says
+            which); the estimate is produced as for OK, but from a reading below that
+            finger's load by an unknown amount, so it is not to be trusted;
+        OK.
+        TOO_FEW_CONTACTS and DEGENERATE come first: there is no estimate to qualify.
+    saturated_fingers: (4,) 1 for each touching grasp finger whose `saturated` input is 1,
+        else 0 (whatever the status).
+    missing_fingers: (4,) 1 for each grasp finger that does not touch (in_contact 0: a
+        contact lost, or not yet made), else 0 (touching, or not in the grasp).
 
     The estimate is recomputed every `period` from the inputs and held in discrete state.
     Its affine map (a LinearEstimator, K and b of f = K m + b) is precomputed per contact
@@ -89,17 +106,30 @@ class ForceEstimator(ContactInputs, LeafSystem):
         self._finger_forces = self.DeclareVectorInputPort("finger_forces", n)
         self._declare_contact_inputs(int(num_extrinsic))
 
-        forces = self.DeclareDiscreteState(3 * (n + self._num_extrinsic))
-        status = self.DeclareDiscreteState(BasicVector([float(Status.TOO_FEW_CONTACTS)]))
+        self._saturated = self.DeclareVectorInputPort("saturated", n)
+
+        self._forces_state = self.DeclareDiscreteState(3 * (n + self._num_extrinsic))
+        self._status_state = self.DeclareDiscreteState(
+            BasicVector([float(Status.TOO_FEW_CONTACTS)]))
+        self._saturated_state = self.DeclareDiscreteState(n)
+        self._missing_state = self.DeclareDiscreteState(self._missing(np.zeros(0, dtype=int)))
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self._params.period, offset_sec=0.0,
                                                 update=self._update)
-        self._forces_output = self.DeclareStateOutputPort("estimated_forces_W", forces)
-        self._status_output = self.DeclareStateOutputPort("status", status)
+        self._forces_output = self.DeclareStateOutputPort("estimated_forces_W",
+                                                          self._forces_state)
+        self._status_output = self.DeclareStateOutputPort("status", self._status_state)
+        self._saturated_output = self.DeclareStateOutputPort("saturated_fingers",
+                                                             self._saturated_state)
+        self._missing_output = self.DeclareStateOutputPort("missing_fingers",
+                                                           self._missing_state)
 
     # Port getters (and the contact inputs' from ContactInputs).
     def get_finger_forces_input_port(self): return self._finger_forces
+    def get_saturated_input_port(self): return self._saturated
     def get_estimated_forces_output_port(self): return self._forces_output
     def get_status_output_port(self): return self._status_output
+    def get_saturated_fingers_output_port(self): return self._saturated_output
+    def get_missing_fingers_output_port(self): return self._missing_output
 
     def estimate(self, context) -> tuple[np.ndarray, Status]:
         """The estimate from the inputs now: (estimated_forces_W, status)."""
@@ -110,8 +140,10 @@ class ForceEstimator(ContactInputs, LeafSystem):
                              self._num_extrinsic)
         if len(touching) < 2:
             return raw, Status.TOO_FEW_CONTACTS
+        ok = (Status.SATURATED if self._saturated_fingers(context, touching).any()
+              else Status.OK)
         if self._params.method == "raw":
-            return raw, Status.OK
+            return raw, ok
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,
                                     **inputs)
         try:
@@ -119,9 +151,30 @@ class ForceEstimator(ContactInputs, LeafSystem):
         except DegenerateContactsError:
             return raw, Status.DEGENERATE
         forces = estimator.estimate(readings[touching])
-        return scatter_forces(forces, touching, self._num_extrinsic), Status.OK
+        return scatter_forces(forces, touching, self._num_extrinsic), ok
+
+    def finger_flags(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """The flags from the inputs now: (saturated_fingers, missing_fingers), (4,) each."""
+        touching = touching_fingers(self.get_in_contact_input_port().Eval(context),
+                                    self._params.fingers)
+        return self._saturated_fingers(context, touching), self._missing(touching)
+
+    def _saturated_fingers(self, context, touching) -> np.ndarray:
+        flags = np.zeros(len(FINGERS))
+        if self._saturated.HasValue(context):
+            flags[touching] = np.asarray(self._saturated.Eval(context))[touching] > 0.5
+        return flags
+
+    def _missing(self, touching) -> np.ndarray:
+        flags = np.zeros(len(FINGERS))
+        flags[[FINGERS.index(f) for f in self._params.fingers]] = 1.0
+        flags[touching] = 0.0
+        return flags
 
     def _update(self, context, discrete_state):
         forces, status = self.estimate(context)
-        discrete_state.get_mutable_vector(0).SetFromVector(forces)
-        discrete_state.get_mutable_vector(1).SetFromVector([float(status)])
+        saturated, missing = self.finger_flags(context)
+        discrete_state.get_mutable_vector(self._forces_state).SetFromVector(forces)
+        discrete_state.get_mutable_vector(self._status_state).SetFromVector([float(status)])
+        discrete_state.get_mutable_vector(self._saturated_state).SetFromVector(saturated)
+        discrete_state.get_mutable_vector(self._missing_state).SetFromVector(missing)

@@ -25,6 +25,8 @@ from geodex_drake.sensing.error_model import (
     TaxelErrorParameters,
     apply_error_model,
     map_taxel_parameter_draws,
+    saturated_taxels,
+    touching_taxels,
 )
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
@@ -44,11 +46,12 @@ class TactileSensorParams:
     uniformly once per taxel from the Context's random source.
 
     period: sensor sampling period [s] (the plant's time step to sample every step).
-    saturation: calibrated upper limit of a taxel reading [N].
+    saturation: calibrated upper limit of a taxel reading [N]; a taxel at it is reported on
+        the ``saturated`` output.
     activation_threshold_range: below its threshold a taxel reads 0 [N].
     hysteresis_range: offset a taxel keeps reading on release [N].
     hysteresis_decay_time: time for a released taxel's offset to decay (linearly) to 0 [s]
-        (the paper: the hysteresis "went down" after a while; ours: 1 s).
+        (the paper gives no time: its hysteresis "went down" after a while, IV-C; ours: 1 s).
     force_error_range: magnitude of a taxel's partial-contact / off-axis bias [N]; its sign
         is drawn per taxel, and it is scaled by how far the load is from full, on-axis contact.
     noise_std_range: standard deviation of a reading's gaussian noise [N].
@@ -141,6 +144,7 @@ class TactileSensorModel(LeafSystem):
         - contact_points_W
         - contact_normals_W
         - in_contact
+        - saturated
         - true_contact_forces_W
         - true_finger_forces
 
@@ -169,13 +173,32 @@ class TactileSensorModel(LeafSystem):
       contact_normals_W: 3k unit contact normal per fingertip in W, the normalised
         reading-weighted mean taxel normal: it points out of the skin INTO the touched object;
         the pad normal (+x of F) when the finger reads nothing.
-      in_contact: k, 1.0 where the finger's reading is > 0, else 0.0.
+      in_contact: k, 1.0 where a taxel of the finger reads at least its activation threshold
+        or the saturation level, whichever is lower (the least a load reads; with the
+        threshold off: > 0), else 0.0. A hysteresis residual below that, the phantom reading
+        of a taxel after its release, is no contact (it still counts in finger_forces,
+        contact_points_W and contact_normals_W).
+      saturated: k, 1.0 where a taxel of the finger reads at the saturation level
+        ``params.saturation`` (its reading before saturation was at least that, and was
+        clipped), else 0.0; always 0.0 with saturation off. The finger's reading then
+        understates its load by an unknown amount.
       true_contact_forces_W: 3k ground truth, the net contact force each fingertip applies ON
         the other bodies (friction included), in W [N].
       true_finger_forces: k error-free normal force per fingertip, the sum of its ideal taxel
         forces [N].
     Before the first update (the event at t = 0) the outputs hold the fingertips' poses in the
     plant's default context and zero forces.
+
+    Hysteresis (paper IV-A: "taxels that lose contact ... might output a small value"; IV-C:
+    the offset "went down"): a released taxel keeps reading its offset h_i (0-0.2 N drawn),
+    decaying linearly to exactly 0 over ``hysteresis_decay_time`` T (1 s), noise on top. So a
+    fingertip lifted off the object reads phantom forces for up to T, the sum of its loaded
+    taxels' offsets: released from the press of the tests (4.0 N, 8 parameter draws), 0.09-0.64
+    N 10 ms after, 0.03-0.30 N at 0.5 s, exactly 0 from T on. in_contact ignores a phantom
+    below its taxel's threshold (0.1-0.5 N). One above it cannot be told from a load: with
+    the paper's ranges 1 taxel in 16 has h_i > theta_i, and noise lifts a residual near its
+    threshold over it; in those 8 releases in_contact stayed 0 in 4, and counted the phantom
+    on 1, 3, 7 and 45 of the first 100 samples, none after 0.55 s.
 
     Taxel forces: with hydroelastic contact, each contact surface between a fingertip skin and
     another geometry is integrated onto the taxels, face by face (pressure at the face centroid
@@ -267,6 +290,7 @@ class TactileSensorModel(LeafSystem):
         self._point_state = self.DeclareDiscreteState(p_WF.reshape(-1))
         self._normal_state = self.DeclareDiscreteState(pad_W.reshape(-1))
         self._in_contact_state = self.DeclareDiscreteState(kf)
+        self._saturated_state = self.DeclareDiscreteState(kf)
         self._true_force_state = self.DeclareDiscreteState(3 * kf)
         self._true_finger_force_state = self.DeclareDiscreteState(kf)
         self._residual_state = self.DeclareDiscreteState(kf * n)
@@ -283,6 +307,8 @@ class TactileSensorModel(LeafSystem):
             "contact_normals_W", self._normal_state)
         self._in_contact_output = self.DeclareStateOutputPort(
             "in_contact", self._in_contact_state)
+        self._saturated_output = self.DeclareStateOutputPort(
+            "saturated", self._saturated_state)
         self._true_contact_forces_output = self.DeclareStateOutputPort(
             "true_contact_forces_W", self._true_force_state)
         self._true_finger_forces_output = self.DeclareStateOutputPort(
@@ -319,6 +345,9 @@ class TactileSensorModel(LeafSystem):
 
     def get_in_contact_output_port(self) -> OutputPort:
         return self._in_contact_output
+
+    def get_saturated_output_port(self) -> OutputPort:
+        return self._saturated_output
 
     def get_true_contact_forces_output_port(self) -> OutputPort:
         return self._true_contact_forces_output
@@ -377,16 +406,21 @@ class TactileSensorModel(LeafSystem):
         mismatch = load_mismatch(ideal, np.array([load.covered_areas for load in loads]),
                                  np.array([load.load_normals for load in loads]), self._layout)
         residual = context.get_discrete_state(self._residual_state).value().reshape(kf, n)
+        parameters = self._map_draws(draws)
         readings, residual = apply_error_model(
-            ideal, mismatch, residual, self._map_draws(draws), noise, self._p.period,
-            self._settings)
+            ideal, mismatch, residual, parameters, noise, self._p.period, self._settings)
 
-        finger_forces, p_WC, n_W, in_contact = taxel_summary(readings, R_WF, p_WF, self._layout)
+        finger_forces, p_WC, n_W = taxel_summary(readings, R_WF, p_WF, self._layout)
+        in_contact = touching_taxels(readings, parameters, self._settings).any(axis=1)
+        saturated = saturated_taxels(readings, self._settings).any(axis=1)
         discrete_state.get_mutable_vector(self._taxel_state).SetFromVector(readings.reshape(-1))
         discrete_state.get_mutable_vector(self._finger_force_state).SetFromVector(finger_forces)
         discrete_state.get_mutable_vector(self._point_state).SetFromVector(p_WC.reshape(-1))
         discrete_state.get_mutable_vector(self._normal_state).SetFromVector(n_W.reshape(-1))
-        discrete_state.get_mutable_vector(self._in_contact_state).SetFromVector(in_contact)
+        discrete_state.get_mutable_vector(self._in_contact_state).SetFromVector(
+            in_contact.astype(float))
+        discrete_state.get_mutable_vector(self._saturated_state).SetFromVector(
+            saturated.astype(float))
         discrete_state.get_mutable_vector(self._true_force_state).SetFromVector(
             true_forces_W.reshape(-1))
         discrete_state.get_mutable_vector(self._true_finger_force_state).SetFromVector(
