@@ -56,7 +56,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
       tactile_sensor.contact_normals_W: (4 * 3,) the unit contact normal per fingertip,
           in W.
       tactile_sensor.in_contact: (4,) 1 where a taxel of the fingertip reads at least its
-          activation threshold (a hysteresis residual below it is none), else 0.
+          activation threshold or the saturation level, whichever is lower (a hysteresis
+          residual below that is none), else 0.
       tactile_sensor.saturated: (4,) 1 where a taxel of the fingertip reads at its
           saturation level, else 0.
       tactile_sensor.true_contact_forces_W: (4 * 3,) ground truth: the net contact force
