@@ -20,6 +20,7 @@ from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from geodex_drake._paths import diagrams_dir
+from geodex_drake.geometry.checks import real
 from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
@@ -43,16 +44,9 @@ def check_seed(seed, name: str = "random_seed") -> None:
 
 def _check_number(name, value, *, low=0.0, high=math.inf, above=False, none=False) -> None:
     """Raises ValueError naming `name` unless `value` is a finite number >= low (> low if
-    `above`) and <= high, or None if `none`."""
-    if value is None and none:
-        return
-    if (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-            and (value > low if above else value >= low) and value <= high):
-        return
-    bounds = [f"{'>' if above else '>='} {low:g}"] if low > -math.inf else []
-    bounds += [f"<= {high:g}"] if high < math.inf else []
-    raise ValueError(f"{name} must be a finite number{' ' if bounds else ''}"
-                     f"{' and '.join(bounds)}{' or null' if none else ''}, got {value!r}")
+    `above`) and <= high, or None if `none` (the geometry's number check)."""
+    if not (value is None and none):
+        real(f"{name}{' (or null)' if none else ''}", value, low=low, high=high, open_low=above)
 
 
 def _check_vectors(name, values, *, nonzero=False) -> None:

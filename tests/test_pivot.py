@@ -60,7 +60,7 @@ def test_planned_contacts_follow_the_turn():
 
 @pytest.mark.parametrize("overrides, pattern", [
     ({"pivot": {"times": [3.0, 2.0]}}, r"pivot.times must be \[start, end\]"),
-    ({"pivot": {"arm_fraction": 1.5}}, r"pivot.arm_fraction must be a finite number >= 0 and <= 1, got 1.5"),
+    ({"pivot": {"arm_fraction": 1.5}}, r"pivot.arm_fraction must be in \[0, 1\], got 1.5"),
     ({"pivot": {"axis": [0, 0, 0]}}, r"pivot.axis must be 3 finite numbers not all zero"),
     ({"arm_motion": {"times": [0.0, 1.0], "offsets": [[0, 0, 0], [0, 0, 0.05]]}},
      r"arm_motion=ArmMotion\(times=\[0.0, 1.0\].* is not used with a pivot"),

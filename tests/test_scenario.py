@@ -39,7 +39,7 @@ def test_overrides_from_yaml_dict_and_assignments():
     ("wrench_grasp", "{planner: {min_force: strong}}",
      r"cannot set planner.min_force = 'strong'"),
     ("wrench_grasp", "{feedback: telepathy}", r"feedback must be one of .* got 'telepathy'"),
-    ("wrench_grasp", "{duration: -1}", r"duration must be a finite number > 0, got -1"),
+    ("wrench_grasp", "{duration: -1}", r"duration must be finite and > 0, got -1"),
     ("wrench_grasp", "{hand_gains: {p: -5.0}}", r"hand_gains.p must be >= 0, got -5.0"),
     ("wrench_grasp", "{planner: {solver: socp, objective: min_norm}}",
      r"ForcePlannerParams.objective='min_norm' is not supported with solver='socp'"),
