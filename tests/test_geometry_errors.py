@@ -176,3 +176,17 @@ def test_normals_that_see_no_direction_of_the_fe_plane_give_the_least_norm_force
         np.testing.assert_allclose(f_est, f0, atol=1e-9)
         assert np.linalg.norm(pair.net_wrench(f_est)) < 1e-12
         assert np.all(np.isfinite(estimate_forces(pair, readings, method="projection")))
+
+
+@pytest.mark.parametrize("changes, pattern", [
+    (dict(sigma=1e300), r"sigma must be in \(0, 1e\+09\] N for the fingers"),
+    (dict(friction=1e300), r"friction must be in \(0, 1000\]"),
+    (dict(mass=None), r"mass must be a number, got None"),
+])
+def test_a_trajectory_checks_its_contacts_as_a_contact_set_does(changes, pattern):
+    """plan_trajectory_arrays' input: the same checks (sigma 1e300 once gave NaN plans)."""
+    positions = np.array([THREE["positions"]] * 2, dtype=float)
+    normals = np.array([THREE["normals"]] * 2, dtype=float)
+    with pytest.raises(ValueError, match=pattern):
+        ContactTrajectory(positions=positions, normals=normals, **{**dict(friction=0.9, sigma=0.5,
+                                                                          mass=0.3), **changes})
