@@ -18,6 +18,7 @@ which is what lets a trajectory warm-start each step from the previous one's row
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 
 import numpy as np
 
@@ -45,27 +46,10 @@ class RowLayout:
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
               max_force: float | None = None) -> "RowLayout":
+        """The rows of contacts of these kinds and friction (the same for every step)."""
         min_force, edges, max_force = check_planner_arguments(min_force, edges, max_force)
-        n = contacts.num_contacts
-        fingers = contacts.finger_indices
-        theta = 2.0 * np.pi * np.arange(edges) / edges
-        inset = np.cos(np.pi / edges) * contacts.friction
-        friction = np.stack([np.repeat(inset, edges), np.tile(-np.cos(theta), n),
-                             np.tile(-np.sin(theta), n)], axis=1)
-        normal = np.zeros((len(fingers), 3))
-        normal[:, 0] = 1.0
-        K, contact, family = [friction, normal], [np.repeat(np.arange(n), edges), fingers], \
-            [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
-        bounds = [np.zeros(n * edges), np.full(len(fingers), float(min_force))]
-        if max_force is not None:
-            K.append(-normal)
-            contact.append(fingers)
-            family.append(np.full(len(fingers), MAX_FORCE))
-            bounds.append(np.full(len(fingers), -float(max_force)))
-        arrays = [np.concatenate(a) for a in (contact, family, bounds, K)]
-        for array in arrays:
-            array.setflags(write=False)
-        return cls(*arrays)
+        return _layout(tuple(contacts.is_finger.tolist()), tuple(contacts.friction.tolist()),
+                       min_force, edges, max_force)
 
     @property
     def num_rows(self) -> int:
@@ -82,6 +66,31 @@ class RowLayout:
         K = self.K
         return K[:, 0, None] * F[..., 0, :] + K[:, 1, None] * F[..., 1, :] \
             + K[:, 2, None] * F[..., 2, :]
+
+
+@functools.lru_cache(maxsize=64)
+def _layout(is_finger: tuple, friction: tuple, min_force: float, edges: int,
+            max_force: float | None) -> RowLayout:
+    n = len(is_finger)
+    fingers = np.flatnonzero(is_finger)
+    theta = 2.0 * np.pi * np.arange(edges) / edges
+    inset = np.cos(np.pi / edges) * np.array(friction)
+    friction_rows = np.stack([np.repeat(inset, edges), np.tile(-np.cos(theta), n),
+                              np.tile(-np.sin(theta), n)], axis=1)
+    normal = np.zeros((len(fingers), 3))
+    normal[:, 0] = 1.0
+    K, contact, family = [friction_rows, normal], [np.repeat(np.arange(n), edges), fingers], \
+        [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
+    bounds = [np.zeros(n * edges), np.full(len(fingers), min_force)]
+    if max_force is not None:
+        K.append(-normal)
+        contact.append(fingers)
+        family.append(np.full(len(fingers), MAX_FORCE))
+        bounds.append(np.full(len(fingers), -max_force))
+    arrays = [np.concatenate(a) for a in (contact, family, bounds, K)]
+    for array in arrays:
+        array.setflags(write=False)
+    return RowLayout(*arrays)
 
 
 def check_planner_arguments(min_force, edges, max_force) -> tuple:
