@@ -61,15 +61,19 @@ def _profile_key(system, method) -> tuple:
     return code.co_filename, code.co_firstlineno, code.co_name
 
 
-def time_simulation(scenario_name: str, *, duration: float | None = None) -> dict:
+def time_simulation(scenario_name: str, *, duration: float | None = None,
+                    overrides: dict | None = None) -> dict:
     """Times a full run of the scenario (no profiler), then a profiled run for the split
     between our systems' callbacks (cumulative, geometry included) and the rest (the
     plant, the solver, the logging): the profiler slows Python more than C++, so the
     split is an estimate and its shares, not its seconds, are what to read.
 
-    duration: simulated time [s] (default: the scenario's). Returns the figures:
-    scenario, duration_s, wall_s, real_time_factor, share (system name -> fraction of
-    the profiled run, with "plant_and_rest"), python, drake.
+    duration: simulated time [s] (default: the scenario's). overrides: scenario fields
+    (as for LoadScenario), e.g. {"fingertip_contact.model": "point"}. Returns the
+    figures: scenario, overrides, duration_s, wall_s, real_time_factor, share (system
+    name -> fraction of the profiled run, with "plant_and_rest"), taxels (all the
+    fingertips' taxels), taxels_read (how many of them read a force at some logged sample), taxels_read_at_once
+    (the most at one sample), python, drake.
     """
     import cProfile
     import pstats
@@ -77,7 +81,9 @@ def time_simulation(scenario_name: str, *, duration: float | None = None) -> dic
     from geodex_drake.experiment import RunExperiment
     from geodex_drake.scenario import LoadScenario
 
-    overrides = {} if duration is None else {"duration": duration}
+    overrides = dict(overrides or {})
+    if duration is not None:
+        overrides["duration"] = duration
     scenario = LoadScenario(scenario_name=scenario_name, overrides=overrides)
     result = RunExperiment(scenario, progress=False)
     profiler = cProfile.Profile()
@@ -91,10 +97,15 @@ def time_simulation(scenario_name: str, *, duration: float | None = None) -> dic
         entry = stats.get(_profile_key(system, method))  # None: never called
         shares[name] = 0.0 if entry is None else entry[3] / total_profiled  # cumulative
     shares["plant_and_rest"] = max(0.0, 1.0 - sum(shares.values()))
-    return {"benchmark": "sim", "scenario": scenario.name, "duration_s": scenario.duration,
+    reading = result.taxel_forces.reshape(len(result.times), -1) > 0
+    return {"benchmark": "sim", "scenario": scenario.name, "overrides": overrides,
+            "duration_s": scenario.duration,
             "wall_s": result.wall_time_s,
             "real_time_factor": scenario.duration / result.wall_time_s,
-            "share": shares, "python": platform.python_version(), "drake": version("drake")}
+            "share": shares, "taxels": int(reading.shape[1]),
+            "taxels_read": int(reading.any(axis=0).sum()),
+            "taxels_read_at_once": int(reading.sum(axis=1).max(initial=0)),
+            "python": platform.python_version(), "drake": version("drake")}
 
 
 def _contact_sets(positions, normals):

@@ -27,6 +27,7 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
                 "raw": "raw_forces.estimated_forces_W",
                 "true": "tactile_sensor.true_contact_forces_W",
                 "in_contact": "tactile_sensor.in_contact",
+                "taxel_forces": "tactile_sensor.taxel_forces",
                 "planner_status": "force_planner.status",
                 "estimator_status": "force_estimator.status",
                 "positions": "plant.state"}
@@ -42,7 +43,8 @@ class ExperimentResult:
     hand_rotation: the same for the hand's base (hand_root). object_angle_deg and
     object_angle_reference_deg: (K,) for the pivoting scenarios, else None.
     planner_status, estimator_status: (K,) Status values. in_contact: (K, 4) bool, the
-    fingertip reads a force (tactile_sensor.in_contact). metrics: see `grasp_metrics`.
+    fingertip reads a force (tactile_sensor.in_contact). taxel_forces: (K, 4, 42) the
+    taxel readings [N]. metrics: see `grasp_metrics`.
     """
 
     scenario: str
@@ -61,6 +63,7 @@ class ExperimentResult:
     planner_status: np.ndarray
     estimator_status: np.ndarray
     in_contact: np.ndarray
+    taxel_forces: np.ndarray = None
     object_angle_deg: np.ndarray = None
     object_angle_reference_deg: np.ndarray = None
     wall_time_s: float = 0.0
@@ -169,7 +172,9 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         hand_rotation=np.array([X.rotation().matrix() for X in hand_X]),
         planner_status=data["planner_status"].data()[0],
         estimator_status=data["estimator_status"].data()[0],
-        in_contact=data["in_contact"].data().T > 0.5, wall_time_s=wall)
+        in_contact=data["in_contact"].data().T > 0.5,
+        taxel_forces=data["taxel_forces"].data().T.reshape(k, len(FINGERS), -1),
+        wall_time_s=wall)
 
 
 def _rotation_deg(R_a, R_b) -> float:

@@ -22,6 +22,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from geodex_drake._paths import diagrams_dir
 from geodex_drake.geometry.checks import real
 from geodex_drake.models import PLANT_CONFIG
+from geodex_drake.models.fingertip_contact import FingertipContact
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
@@ -231,6 +232,7 @@ class Scenario:
     directives: list[ModelDirective] = dc.field(default_factory=list)
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(**PLANT_CONFIG))
+    fingertip_contact: FingertipContact = dc.field(default_factory=FingertipContact)
     duration: float = 8.0
     random_seed: int = 0
     feedback: str = "estimated"
@@ -259,6 +261,7 @@ class Scenario:
         _check_number("duration", self.duration, above=True)
         check_seed(self.random_seed)
         _check_number("plant_config.time_step", self.plant_config.time_step)
+        self.fingertip_contact.check()
         self.grasp.check()
         self.arm_motion.check()
         if self.pivot is not None:

@@ -23,6 +23,7 @@ from pydrake.systems.primitives import TrajectorySource
 
 from geodex_drake.control import AddGeodexControl
 from geodex_drake.models import AddGeodexPlant
+from geodex_drake.models.fingertip_contact import SetFingertipContact
 from geodex_drake.motion import ARM, HAND, GetObjectBody, PlanStationMotion, StationMotion
 from geodex_drake.scenario import Scenario
 from geodex_drake.systems.gravity_compensation import GravityCompensation
@@ -89,6 +90,7 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
     builder = DiagramBuilder()
     plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
     ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+    SetFingertipContact(plant, scene_graph, scenario.fingertip_contact)
     _set_hand_gains(plant, scenario.hand_gains)
     plant.Finalize()
     object_body = GetObjectBody(plant, scenario.object)

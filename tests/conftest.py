@@ -19,15 +19,21 @@ def rng():
 TIP_TO_ROOT = 0.2284 + 0.012  # [m] hand_root to the index fingertip's apex, fingers straight
 
 
-def add_hand_on_a_slide(builder, plant_config):
-    """Adds the hand on its slide over the table; returns (plant, slide, hand), finalized."""
+def add_hand_on_a_slide(builder, plant_config, fingertip_contact=None):
+    """Adds the hand on its slide over the table, its fingertips' contact set by
+    `fingertip_contact` (a FingertipContact; None: the model's); returns (plant, slide,
+    hand), finalized."""
     from pydrake.math import RigidTransform, RollPitchYaw
     from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint
 
     from geodex_drake.models import AddGeodexPlant, model_url
 
-    plant, _, parser = AddGeodexPlant(builder, "table", plant_config=plant_config)
+    from geodex_drake.models.fingertip_contact import SetFingertipContact
+
+    plant, scene_graph, parser = AddGeodexPlant(builder, "table", plant_config=plant_config)
     (hand,) = parser.AddModels(url=model_url("allegro_hand"))
+    if fingertip_contact is not None:
+        SetFingertipContact(plant, scene_graph, fingertip_contact)
     down = plant.AddFrame(FixedOffsetFrame(
         "slide_top", plant.world_frame(), RigidTransform(RollPitchYaw(np.pi, 0, 0), [0.6, 0, 0])))
     slide = plant.AddJoint(PrismaticJoint(

@@ -5,6 +5,7 @@ import json
 
 from geodex_drake.bench import PAPER_TABLE2, time_planning, time_simulation
 from geodex_drake.commands.options import check_output_file, integer_at_least, positive_float
+from geodex_drake.scenario import OverridesFromAssignments
 
 
 def add_arguments(parser) -> None:
@@ -27,6 +28,8 @@ def add_arguments(parser) -> None:
     sim.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
     sim.add_argument("--duration", type=positive_float,
                      help="simulated time [s] (default: the scenario's)")
+    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario field, e.g. fingertip_contact.model=point")
     sim.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
 
 
@@ -39,7 +42,8 @@ def run(args) -> int:
                                scaling_steps=args.scaling_steps)
         _print_planning(report)
     else:
-        report = time_simulation(args.scenario, duration=args.duration)
+        report = time_simulation(args.scenario, duration=args.duration,
+                                 overrides=OverridesFromAssignments(args.set))
         _print_simulation(report)
     if args.json:
         with open(args.json, "w") as file:
@@ -52,6 +56,10 @@ def _print_simulation(report) -> None:
     print(f"{report['scenario']}: {report['duration_s']:.1f} s simulated in "
           f"{report['wall_s']:.1f} s = {report['real_time_factor']:.2f}x real time "
           f"(drake {report['drake']})")
+    if report["overrides"]:
+        print("with " + ", ".join(f"{key}={value}" for key, value in report["overrides"].items()))
+    print(f"taxels that read: {report['taxels_read']} of the fingertips' {report['taxels']} "
+          f"(at most {report['taxels_read_at_once']} at once)")
     print("share of the wall time (profiled run):")
     for name, share in sorted(report["share"].items(), key=lambda item: -item[1]):
         print(f"  {name:<24} {100 * share:5.1f} %")

@@ -1,0 +1,117 @@
+"""How a plant models the tactile fingertips' contact: the skin's compliant hydroelastic
+pressure field (the models' default) at a chosen mesh resolution, or point contact.
+
+The hand model declares the skin (collision ``tactile_skin`` of each ``<finger>_tip`` body)
+compliant hydroelastic: modulus 5e5 Pa, tetrahedra of about 3 mm. ``SetFingertipContact``
+replaces those proximity properties before the plant is finalized, so one model file
+serves every choice. What each costs and keeps (measured on the wrench grasp, README
+"Simulation speed"): the contact surfaces of the 3 mm skin are most of a plant step; a
+coarser skin is cheaper but moves the contact (its facets sit inside the capsule); point
+contact is cheapest but has no pressure patch, so no torsional friction.
+
+Importing this module does not import pydrake.
+"""
+
+import dataclasses as dc
+import math
+
+from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES, check_fingers
+
+FINGERTIP_CONTACT_MODELS = ("hydroelastic", "point")
+
+# The hand model's skin modulus [Pa] (models/allegro/allegro_hand_right.sdf).
+SKIN_HYDROELASTIC_MODULUS = 5.0e5
+
+
+@dc.dataclass
+class FingertipContact:
+    """The fingertip skins' contact model (a scenario's ``fingertip_contact``).
+
+    model: "hydroelastic" (the compliant skin) or "point".
+    resolution_hint: the compliant skin's tetrahedron size [m] (hydroelastic only; None
+        keeps the model's 0.003).
+    point_contact_stiffness: the skin's point-contact stiffness [N/m] (point only; None:
+        3500, our choice, the hydroelastic skin's stiffness dF/d(depth) = 2 sqrt(pi E F)
+        pressed with F = 2 N on a flat).
+    """
+
+    model: str = "hydroelastic"
+    resolution_hint: float | None = None
+    point_contact_stiffness: float | None = None
+
+    def check(self) -> None:
+        """Raises ValueError naming the first bad field and its value."""
+        if self.model not in FINGERTIP_CONTACT_MODELS:
+            raise ValueError(f"fingertip_contact.model must be one of "
+                             f"{FINGERTIP_CONTACT_MODELS}, got {self.model!r}")
+        for name, low, high, unit in (("resolution_hint", 5e-4, 0.05, "m"),
+                                      ("point_contact_stiffness", 1.0, 1e7, "N/m")):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value) or not low <= value <= high):
+                raise ValueError(f"fingertip_contact.{name} must be a number in "
+                                 f"[{low:g}, {high:g}] {unit}, or null, got {value!r}")
+        if self.model == "point" and self.resolution_hint is not None:
+            raise ValueError(f"fingertip_contact.resolution_hint={self.resolution_hint!r} is "
+                             f"for the hydroelastic skin; point contact has no mesh")
+        if self.model == "hydroelastic" and self.point_contact_stiffness is not None:
+            raise ValueError(f"fingertip_contact.point_contact_stiffness="
+                             f"{self.point_contact_stiffness!r} is for model 'point'")
+
+    @property
+    def is_model_default(self) -> bool:
+        """True when it changes nothing in the model files."""
+        return self.model == "hydroelastic" and self.resolution_hint is None
+
+    def stiffness(self) -> float:
+        """The point-contact stiffness it gives the skin [N/m]."""
+        if self.point_contact_stiffness is not None:
+            return float(self.point_contact_stiffness)
+        return 2.0 * math.sqrt(math.pi * SKIN_HYDROELASTIC_MODULUS * 2.0)
+
+
+def SetFingertipContact(plant, scene_graph, contact: FingertipContact, *, fingers=FINGERS,
+                        model_instance=None) -> list:
+    """Gives the fingertip skins of `fingers` (every collision geometry of each
+    ``<finger>_tip`` body, in `model_instance` if given) the contact model `contact`.
+    Call it after the hand is added and before ``plant.Finalize()``. Returns the
+    geometry ids it changed ([] when `contact` is the model's default).
+
+    Raises ValueError for a bad `contact`, a finalized plant or a missing fingertip."""
+    from pydrake.geometry import ProximityProperties, RoleAssign
+
+    if not isinstance(contact, FingertipContact):
+        raise ValueError(f"contact must be a FingertipContact, got {type(contact).__name__}")
+    contact.check()
+    fingers = check_fingers(fingers)
+    if plant.is_finalized():
+        raise ValueError("SetFingertipContact must be called before plant.Finalize()")
+    if contact.is_model_default:
+        return []
+    inspector = scene_graph.model_inspector()
+    changed = []
+    for name in (FINGERTIP_FRAMES[finger] for finger in fingers):
+        if model_instance is None:
+            found = plant.HasBodyNamed(name)
+        else:
+            found = plant.HasBodyNamed(name, model_instance)
+        if not found:
+            raise ValueError(f"the plant has no fingertip body {name!r}")
+        body = (plant.GetBodyByName(name) if model_instance is None
+                else plant.GetBodyByName(name, model_instance))
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            properties = ProximityProperties(inspector.GetProximityProperties(geometry))
+            if contact.model == "point":
+                if properties.HasProperty("hydroelastic", "compliance_type"):
+                    properties.RemoveProperty("hydroelastic", "compliance_type")
+                properties.UpdateProperty("material", "point_contact_stiffness",
+                                          contact.stiffness())
+            else:
+                properties.UpdateProperty("hydroelastic", "resolution_hint",
+                                          float(contact.resolution_hint))
+            scene_graph.AssignRole(plant.get_source_id(), geometry, properties,
+                                   RoleAssign.kReplace)
+            changed.append(geometry)
+    return changed
