@@ -41,7 +41,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                      planner: ForcePlannerParams, admittance: AdmittanceParams,
                      feedback: str = "estimated", extrinsic_points_W=(),
                      extrinsic_normals_W=(), planned_contacts: PlannedContacts | None = None,
-                     hand_model_instance=None) -> GeodexSystems:
+                     hand_model_instance=None, scene_graph=None) -> GeodexSystems:
     """Adds and connects the tactile sensor, the estimator (and the raw-reading
     baseline, always computed so both can be logged), the planner and the
     admittance controller; the controller drives the hand's PD through
@@ -55,6 +55,9 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         planned_contacts: plan the force trajectory along these contacts (pivoting)
             instead of from the sensed contacts; without extrinsic_points_W, the
             estimator takes its extrinsic contacts from the plan too (in time).
+        scene_graph: the plant's SceneGraph; given, the sensor reads the shapes a point
+            contact presses the skin on from its query (TactileSensorModel's
+            geometry_query), else it spreads a point contact's force.
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback must be one of {FEEDBACK}, got {feedback!r}")
@@ -76,6 +79,9 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     builder.Connect(plant.get_contact_results_output_port(),
                     sensor.get_contact_results_input_port())
     builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    if scene_graph is not None:
+        builder.Connect(scene_graph.get_query_output_port(),
+                        sensor.get_geometry_query_input_port())
     AddTactileRandomSources(builder, sensor)
     pose = builder.AddNamedSystem("object_pose", BodyPoseSelector(plant, object_body))
     builder.Connect(plant.get_body_poses_output_port(), pose.get_body_poses_input_port())

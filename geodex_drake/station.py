@@ -105,7 +105,7 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
         tactile=scenario.tactile, estimator=dc.replace(scenario.estimator, fingers=fingers),
         planner=dc.replace(scenario.planner, fingers=fingers),
         admittance=dc.replace(scenario.admittance, fingers=fingers), feedback=scenario.feedback,
-        planned_contacts=motion.planned_contacts)
+        planned_contacts=motion.planned_contacts, scene_graph=scene_graph)
     if motion.hand_reference is not None:
         reference = builder.AddNamedSystem(
             "hand_reference", TrajectorySource(motion.hand_reference, output_derivative_order=1))

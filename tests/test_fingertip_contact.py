@@ -64,7 +64,7 @@ def test_point_model_takes_the_skins_out_of_hydroelastic_contact_only():
         properties = inspector.GetProximityProperties(skin)
         assert not properties.HasProperty("hydroelastic", "compliance_type")
         stiffness = properties.GetProperty("material", "point_contact_stiffness")
-        assert stiffness == pytest.approx(2 * np.sqrt(np.pi * 5e5 * 2.0))  # 3545 N/m
+        assert stiffness == pytest.approx(np.sqrt(np.pi * 5e5 * 3.0))  # 2170 N/m
         # friction is kept
         assert properties.HasProperty("material", "coulomb_friction")
     table = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table"))[0]

@@ -7,7 +7,8 @@ replaces those proximity properties before the plant is finalized, so one model 
 serves every choice. What each costs and keeps (measured on the wrench grasp, README
 "Simulation speed"): the contact surfaces of the 3 mm skin are most of a plant step; a
 coarser skin is cheaper but moves the contact (its facets sit inside the capsule); point
-contact is cheapest but has no pressure patch, so no torsional friction.
+contact is cheapest, and the tactile model then rebuilds the skin's pressure patch from
+the geometry for the taxels (sensing/skin_pressure.py), so the readings keep their pattern.
 
 Importing this module does not import pydrake.
 """
@@ -21,6 +22,8 @@ FINGERTIP_CONTACT_MODELS = ("hydroelastic", "point")
 
 # The hand model's skin modulus [Pa] (models/allegro/allegro_hand_right.sdf).
 SKIN_HYDROELASTIC_MODULUS = 5.0e5
+# The load [N] at which the point contact's stiffness matches the skin's secant stiffness.
+POINT_STIFFNESS_LOAD = 3.0
 
 
 @dc.dataclass
@@ -31,8 +34,10 @@ class FingertipContact:
     resolution_hint: the compliant skin's tetrahedron size [m] (hydroelastic only; None
         keeps the model's 0.003).
     point_contact_stiffness: the skin's point-contact stiffness [N/m] (point only; None:
-        3500, our choice, the hydroelastic skin's stiffness dF/d(depth) = 2 sqrt(pi E F)
-        pressed with F = 2 N on a flat).
+        2170, our choice: the hydroelastic skin's secant stiffness F / depth = sqrt(pi E F)
+        pressed with F = 3 N on a flat, so that a finger sits where the fine skin would
+        put it at the grasps' forces; at 1 N and 5 N the fine skin's secant is 1250 and
+        2800 N/m).
     """
 
     model: str = "hydroelastic"
@@ -69,7 +74,7 @@ class FingertipContact:
         """The point-contact stiffness it gives the skin [N/m]."""
         if self.point_contact_stiffness is not None:
             return float(self.point_contact_stiffness)
-        return 2.0 * math.sqrt(math.pi * SKIN_HYDROELASTIC_MODULUS * 2.0)
+        return math.sqrt(math.pi * SKIN_HYDROELASTIC_MODULUS * POINT_STIFFNESS_LOAD)
 
 
 def SetFingertipContact(plant, scene_graph, contact: FingertipContact, *, fingers=FINGERS,

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Capsule, Cylinder, HalfSpace, QueryObject, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
@@ -28,6 +29,7 @@ from geodex_drake.sensing.error_model import (
     saturated_taxels,
     touching_taxels,
 )
+from geodex_drake.sensing.skin_pressure import SkinSamples, skin_on_shape_load
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
     integrate_faces_on_taxels,
@@ -57,7 +59,11 @@ class TactileSensorParams:
     noise_std_range: standard deviation of a reading's gaussian noise [N].
     enable_threshold, enable_hysteresis, enable_force_error, enable_noise, enable_saturation:
         switch each effect on or off.
-    point_contact_radius: point contacts are spread over the taxels within it [m].
+    point_contact_radius: without the geometry_query input (or for a shape the skin
+        model does not know), a point contact is spread over the taxels within it [m].
+    skin_sample_spacing: with the geometry_query input, a point contact's taxel loads come
+        from the skin's pressure field over the object (sensing/skin_pressure.py), the
+        skin cut in cells of about this size [m].
     scale_to_solver_force: hydroelastic taxel forces are shaped by the pressure field and scaled
         to sum to the normal component of Drake's solved contact force (True), or are the bare
         pressure integral at the contact surface (False). The two differ while a contact
@@ -80,6 +86,7 @@ class TactileSensorParams:
     enable_noise: bool = True
     enable_saturation: bool = True
     point_contact_radius: float = 0.008
+    skin_sample_spacing: float = 7.5e-4
     scale_to_solver_force: bool = True
     project_onto_taxel_normals: bool = False
 
@@ -93,7 +100,8 @@ class TactileSensorParams:
 
     def validate(self) -> None:
         """Raises ValueError naming the first bad field and its value."""
-        for name in ("period", "saturation", "hysteresis_decay_time", "point_contact_radius"):
+        for name in ("period", "saturation", "hysteresis_decay_time", "point_contact_radius",
+                     "skin_sample_spacing"):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
                     or not math.isfinite(value) or value <= 0):
@@ -124,7 +132,7 @@ class TactileSensorParams:
 
 
 _UNITS = {"period": "s", "saturation": "N", "hysteresis_decay_time": "s",
-          "point_contact_radius": "m"}
+          "point_contact_radius": "m", "skin_sample_spacing": "m"}
 
 
 class TactileSensorModel(LeafSystem):
@@ -138,6 +146,7 @@ class TactileSensorModel(LeafSystem):
         - body_poses
         - taxel_parameter_draws
         - noise_draws
+        - geometry_query (optional)
         output_ports:
         - taxel_forces
         - finger_forces
@@ -164,6 +173,8 @@ class TactileSensorModel(LeafSystem):
         update. Needed only when noise is on.
       AddTactileRandomSources(builder, sensor) connects both to RandomSource systems, so that
       diagram.SetRandomContext(context, RandomGenerator(seed)) seeds a run.
+      geometry_query: optional abstract QueryObject (scene_graph.get_query_output_port()):
+        the shapes and poses a point contact's skin pressure is computed from (below).
 
     Outputs (all read the discrete state, updated every ``params.period``; no feedthrough):
       taxel_forces: k N taxel readings after the error model [N].
@@ -282,6 +293,10 @@ class TactileSensorModel(LeafSystem):
             random_type=RandomDistribution.kUniform)
         self._noise_draws_input = self.DeclareVectorInputPort(
             "noise_draws", kf * n, random_type=RandomDistribution.kGaussian)
+        self._geometry_query_input = self.DeclareAbstractInputPort(
+            "geometry_query", AbstractValue.Make(QueryObject()))
+        self._skin_samples = SkinSamples.of(layout, self._p.skin_sample_spacing)
+        self._pressed_shapes = {}  # GeometryId -> (shape, size) or None: see _pressed_shape
 
         p_WF = np.array([X.translation() for X in X_WF])
         pad_W = np.array([X.rotation().matrix()[:, 0] for X in X_WF])
@@ -330,6 +345,9 @@ class TactileSensorModel(LeafSystem):
 
     def get_noise_draws_input_port(self) -> InputPort:
         return self._noise_draws_input
+
+    def get_geometry_query_input_port(self) -> InputPort:
+        return self._geometry_query_input
 
     def get_taxel_forces_output_port(self) -> OutputPort:
         return self._taxel_forces_output
@@ -388,7 +406,9 @@ class TactileSensorModel(LeafSystem):
         R_WF = np.array([X.rotation().matrix() for X in X_WF])
         p_WF = np.array([X.translation() for X in X_WF])
         results = self._contact_results_input.Eval(context)
-        loads, true_forces_W = self._taxel_loads(results, R_WF, p_WF)
+        query = (self._geometry_query_input.Eval(context)
+                 if self._geometry_query_input.HasValue(context) else None)
+        loads, true_forces_W = self._taxel_loads(results, R_WF, p_WF, query)
         ideal = np.array([load.forces for load in loads])
 
         # Error model.
@@ -436,9 +456,10 @@ class TactileSensorModel(LeafSystem):
                 "the effects that need it (TactileSensorParams.ideal())")
         return np.asarray(port.Eval(context), dtype=float)
 
-    def _taxel_loads(self, results, R_WF, p_WF):
+    def _taxel_loads(self, results, R_WF, p_WF, query=None):
         """Ideal taxel loads (one TaxelLoad per finger) and the net force each fingertip applies
-        on the other bodies, in W [N], from the contact results."""
+        on the other bodies, in W [N], from the contact results (and, for point contacts,
+        the shapes of `query`, a QueryObject, if given)."""
         layout, kf = self._layout, self._num_fingers
         loads = [TaxelLoad.zeros(TAXELS_PER_FINGER) for _ in range(kf)]
         true_forces_W = np.zeros((kf, 3))
@@ -475,20 +496,62 @@ class TactileSensorModel(LeafSystem):
             k_B = finger_of_body.get(int(info.bodyB_index()))
             if k_A is None and k_B is None:
                 continue
-            nhat_BA_W = info.point_pair().nhat_BA_W  # from B into A
+            pair = info.point_pair()
+            nhat_BA_W = pair.nhat_BA_W  # from B into A
             f_Bc_W = info.contact_force()  # on B, by A
             p_WC = info.contact_point()
             # Skin A: the object is B, out of the skin is -nhat_BA_W; skin B: the reverse.
-            for k, n_out_W, f_on_object_W in ((k_A, -nhat_BA_W, f_Bc_W),
-                                              (k_B, nhat_BA_W, -f_Bc_W)):
+            for k, n_out_W, f_on_object_W, skin, touched in (
+                    (k_A, -nhat_BA_W, f_Bc_W, pair.id_A, pair.id_B),
+                    (k_B, nhat_BA_W, -f_Bc_W, pair.id_B, pair.id_A)):
                 if k is None:
                     continue
                 true_forces_W[k] += f_on_object_W
                 R, p = R_WF[k], p_WF[k]
-                loads[k] += spread_point_force_on_taxels(
-                    layout, (p_WC - p) @ R, float(f_on_object_W @ n_out_W), n_out_W @ R,
-                    radius=self._p.point_contact_radius)
+                normal_force = float(f_on_object_W @ n_out_W)
+                pressed = None if query is None else self._pressed_shape(query, skin, touched)
+                if pressed is None:
+                    loads[k] += spread_point_force_on_taxels(
+                        layout, (p_WC - p) @ R, normal_force, n_out_W @ R,
+                        radius=self._p.point_contact_radius)
+                    continue
+                shape, size, stiffness = pressed
+                X_WG = query.GetPoseInWorld(touched)
+                R_WG = X_WG.rotation().matrix()
+                loads[k] += skin_on_shape_load(
+                    layout, self._skin_samples, shape, size, R_WG.T @ R,
+                    R_WG.T @ (p - X_WG.translation()), normal_force, stiffness)
         return loads, true_forces_W
+
+    def _pressed_shape(self, query, skin, touched):
+        """(shape, size, E / r [Pa/m]) for the skin pressure of `skin` on the geometry
+        `touched`, or None: a shape skin_pressure does not know, or a skin without a
+        hydroelastic_modulus. Looked up once per pair of geometries."""
+        key = (skin, touched)
+        if key not in self._pressed_shapes:
+            inspector = query.inspector()
+            modulus = inspector.GetProximityProperties(skin).GetPropertyOrDefault(
+                "hydroelastic", "hydroelastic_modulus", 0.0)
+            shape = _shape_and_size(inspector.GetShape(touched))
+            self._pressed_shapes[key] = (
+                None if shape is None or not modulus > 0
+                else (*shape, float(modulus) / self._layout.radius))
+        return self._pressed_shapes[key]
+
+
+def _shape_and_size(shape):
+    """The skin_pressure name and size of a Drake shape, or None if it has none."""
+    if isinstance(shape, Box):
+        return "box", (shape.width(), shape.depth(), shape.height())
+    if isinstance(shape, Sphere):
+        return "sphere", (shape.radius(),)
+    if isinstance(shape, Cylinder):
+        return "cylinder", (shape.radius(), shape.length())
+    if isinstance(shape, Capsule):
+        return "capsule", (shape.radius(), shape.length())
+    if isinstance(shape, HalfSpace):
+        return "half_space", ()
+    return None
 
 
 def _net_normal_force(f_on_object_W, n_out_W, weights, areas) -> float:

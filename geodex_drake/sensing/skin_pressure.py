@@ -1,0 +1,222 @@
+"""The skin's pressure field over a point contact (plain numpy): what the taxels read when
+the plant models a fingertip's contact as a point.
+
+A point contact gives one force and one point; the taxels need the pressure patch. The
+hydroelastic skin of the fine model has the pressure p = E d / r at depth d inside the
+skin (E its hydroelastic modulus, r its radius: Drake's linear field of a compliant
+capsule). To second order in d / r, the same pressure acts where the undeformed skin
+overlaps the object, p = (E / r) d_j at a skin point j lying d_j inside it (an elastic
+foundation). So, with the skin sampled by small patches j (point, outward normal, area
+A_j, taxel; ``SkinSamples``) and the object's signed distance giving d_j:
+
+    F(s) = (E / r) * sum_j A_j max(0, d_j + s) = F_n,
+
+where s shifts the object along the contact normal: the point contact's own penetration
+is set by its stiffness, not by the skin's, so s is solved (exactly: F is piecewise linear
+and increasing in s) for the overlap that carries the plant's normal force F_n. Taxel i
+then reads f_i = (E / r) sum_{j in i} A_j max(0, d_j + s), and sum_i f_i = F_n.
+
+Frames: the samples are in the fingertip frame F (geodex_drake/models/taxels.py); a shape's
+signed distance is in its own frame G (Drake's canonical frames: a box centred at Go, a
+cylinder and a capsule along z, a half space z <= 0). Lengths [m], forces [N], pressure [Pa].
+"""
+
+import dataclasses as dc
+
+import numpy as np
+
+from geodex_drake.models.taxels import TaxelLayout
+from geodex_drake.sensing.taxel_forces import TaxelLoad, nearest_taxels
+
+SHAPES = ("box", "sphere", "cylinder", "capsule", "half_space")
+
+
+@dc.dataclass(frozen=True)
+class SkinSamples:
+    """The sensing surface cut in small patches: points_F (M, 3) [m], outward normals_F
+    (M, 3), areas (M,) [m^2] (summing to the surface's area), taxel (M,) the taxel whose
+    Voronoi patch holds each point; taxel_reach (N,) [m] how far a taxel's points lie
+    from its centre at most."""
+
+    points_F: np.ndarray
+    normals_F: np.ndarray
+    areas: np.ndarray
+    taxel: np.ndarray
+    taxel_reach: np.ndarray
+
+    @classmethod
+    def of(cls, layout: TaxelLayout, spacing: float = 5e-4) -> "SkinSamples":
+        """Exact-area cells of about `spacing` [m] on the whole skin capsule of `layout`:
+        rings of equal polar angle on the tip's cap and on the cap at the far end of the
+        body (z <= -L: skin without taxels, whose load goes to the nearest taxel, as the
+        hydroelastic model's faces there do), rings of equal z on the body."""
+        if not 0 < spacing <= layout.radius:
+            raise ValueError(f"spacing must be in (0, {layout.radius}] m, got {spacing!r}")
+        r, length = layout.radius, layout.body_length
+        n_azimuth = max(8, int(np.ceil(2 * np.pi * r / spacing)))
+        azimuth = (np.arange(n_azimuth) + 0.5) * 2 * np.pi / n_azimuth
+        n_polar = max(2, int(np.ceil(0.5 * np.pi * r / spacing)))
+        polar_edges = np.linspace(0.0, np.pi / 2, n_polar + 1)
+        polar = 0.5 * (polar_edges[:-1] + polar_edges[1:])
+        ring_area = r**2 * (np.cos(polar_edges[:-1]) - np.cos(polar_edges[1:])) * 2 * np.pi
+        P, A = np.meshgrid(polar, azimuth, indexing="ij")
+        cap_n = np.stack([np.sin(P) * np.cos(A), np.sin(P) * np.sin(A), np.cos(P)],
+                         axis=-1).reshape(-1, 3)
+        cap_areas = np.repeat(ring_area / n_azimuth, n_azimuth)
+        n_z = max(1, int(np.ceil(length / spacing)))
+        z = -(np.arange(n_z) + 0.5) * length / n_z
+        Z, A = np.meshgrid(z, azimuth, indexing="ij")
+        body_n = np.stack([np.cos(A), np.sin(A), np.zeros_like(A)], axis=-1).reshape(-1, 3)
+        body_points = body_n * r
+        body_points[:, 2] = Z.reshape(-1)
+        body_areas = np.full(len(body_n), r * (length / n_z) * (2 * np.pi / n_azimuth))
+        base_n = cap_n * [1.0, 1.0, -1.0]
+        points = np.concatenate([cap_n * r, body_points, base_n * r - [0.0, 0.0, length]])
+        normals = np.concatenate([cap_n, body_n, base_n])
+        areas = np.concatenate([cap_areas, body_areas, cap_areas])
+        taxel = nearest_taxels(layout, points)
+        spread = np.sqrt(((points - layout.positions[taxel]) ** 2).sum(axis=1))
+        reach = np.zeros(layout.num_taxels)
+        np.maximum.at(reach, taxel, spread)
+        return cls(points_F=points, normals_F=normals, areas=areas, taxel=taxel,
+                   taxel_reach=reach)
+
+
+def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
+    """Signed distance [m] (negative inside) of points p_GQ (M, 3) in G from a shape, and
+    the shape's outward unit normal at the nearest surface point (M, 3) (None unless
+    with_normals).
+
+    shape / size: "box" (the full sizes along x, y, z), "sphere" (radius,),
+    "cylinder" (radius, length; along z), "capsule" (radius, length of its axis segment;
+    along z), "half_space" (no size: the half space z <= 0)."""
+    p = np.atleast_2d(np.asarray(p_GQ, dtype=float))
+    if not with_normals and shape == "box":
+        q = np.abs(p) - 0.5 * np.asarray(size, dtype=float)
+        return (np.sqrt((np.maximum(q, 0.0) ** 2).sum(axis=1))
+                + np.minimum(q.max(axis=1), 0.0)), None
+    if shape == "sphere":
+        return _radial(p, size[0])
+    if shape == "capsule":
+        closest = np.zeros_like(p)
+        closest[:, 2] = np.clip(p[:, 2], -size[1] / 2, size[1] / 2)
+        return _radial(p - closest, size[0])
+    if shape == "half_space":
+        return p[:, 2].copy(), np.tile([0.0, 0.0, 1.0], (len(p), 1))
+    if shape == "box":
+        return _box(p, 0.5 * np.asarray(size, dtype=float))
+    if shape == "cylinder":
+        return _cylinder(p, float(size[0]), 0.5 * float(size[1]))
+    raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
+
+
+def _radial(offset, radius):
+    length = np.sqrt((offset**2).sum(axis=1))
+    safe = np.where(length > 0, length, 1.0)
+    normal = np.where((length > 0)[:, None], offset / safe[:, None], [0.0, 0.0, 1.0])
+    return length - radius, normal
+
+
+def _box(p, half):
+    q = np.abs(p) - half
+    outside = np.maximum(q, 0.0)
+    out_length = np.sqrt((outside**2).sum(axis=1))
+    inside = np.minimum(q.max(axis=1), 0.0)
+    sign = np.where(p < 0, -1.0, 1.0)
+    normal = np.zeros_like(p)
+    is_out = out_length > 0
+    normal[is_out] = sign[is_out] * outside[is_out] / out_length[is_out, None]
+    axis = q.argmax(axis=1)
+    rows = np.flatnonzero(~is_out)
+    normal[rows, axis[rows]] = sign[rows, axis[rows]]
+    return out_length + inside, normal
+
+
+def _cylinder(p, radius, half_length):
+    rho = np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2)
+    radial = np.where((rho > 0)[:, None], p[:, :2] / np.where(rho > 0, rho, 1.0)[:, None],
+                      [1.0, 0.0])
+    q = np.stack([rho - radius, np.abs(p[:, 2]) - half_length], axis=1)
+    outside = np.maximum(q, 0.0)
+    out_length = np.sqrt((outside**2).sum(axis=1))
+    inside = np.minimum(q.max(axis=1), 0.0)
+    z_sign = np.where(p[:, 2] < 0, -1.0, 1.0)
+    # the normal in the (radial, axial) plane, then in 3-D
+    w = np.where((out_length > 0)[:, None], outside / np.where(out_length > 0, out_length,
+                                                                1.0)[:, None],
+                 np.where((q[:, 0] >= q[:, 1])[:, None], [1.0, 0.0], [0.0, 1.0]))
+    normal = np.concatenate([radial * w[:, :1], (z_sign * w[:, 1])[:, None]], axis=1)
+    return out_length + inside, normal
+
+
+def skin_on_shape_load(layout: TaxelLayout, samples: SkinSamples, shape: str, size,
+                       R_GF, p_GF, normal_force: float, stiffness: float, *,
+                       max_shift: float = 0.002) -> TaxelLoad:
+    """The taxel loads of the skin pressed with `normal_force` [N] onto a shape (see the
+    module docstring): the shape (`signed_distance`) is in G, the fingertip's pose in G is
+    R_GF (3, 3), p_GF (3,) [m]. stiffness: E / r [Pa/m]. No force: no load.
+
+    Only the patches of the taxels that can touch are pressed: a signed distance changes
+    no faster than the distance, so a taxel whose centre is D from the shape has no point
+    nearer than D - taxel_reach; those with D - taxel_reach < max_shift [m] are taken, and
+    if the solved shift is larger than that, the whole skin is."""
+    load = TaxelLoad.zeros(layout.num_taxels)
+    if not float(normal_force) > 0:
+        return load
+    R_GF, p_GF = np.asarray(R_GF, dtype=float), np.asarray(p_GF, dtype=float)
+    centre_distance, _ = signed_distance(shape, size, layout.positions @ R_GF.T + p_GF,
+                                         with_normals=False)
+    near_taxels = centre_distance - samples.taxel_reach < max_shift
+    for chosen in (np.flatnonzero(near_taxels[samples.taxel]), np.arange(len(samples.areas))):
+        points_G = samples.points_F[chosen] @ R_GF.T + p_GF
+        distance, _ = signed_distance(shape, size, points_G, with_normals=False)
+        areas = samples.areas[chosen]
+        shift = contact_shift(-distance, areas, float(normal_force) / float(stiffness))
+        if shift is None:
+            return load
+        if shift < max_shift or len(chosen) == len(samples.areas):
+            break
+    touching = -distance + shift > 0
+    _, outward_G = signed_distance(shape, size, points_G[touching])
+    return taxel_load(layout, areas[touching], samples.taxel[chosen][touching],
+                      stiffness * (-distance[touching] + shift), -outward_G @ R_GF,
+                      normal_force)
+
+
+def taxel_load(layout: TaxelLayout, areas, taxel, pressures, normals_F,
+               normal_force: float) -> TaxelLoad:
+    """The TaxelLoad of touching skin samples: areas (M,) [m^2], taxel (M,), pressures
+    (M,) [Pa] > 0, normals_F (M, 3) the load's direction out of the skin (the object's
+    inward normal); the forces are scaled to sum to `normal_force` [N] exactly (they do
+    to round-off when the pressures come from `contact_shift`)."""
+    n = layout.num_taxels
+    forces = np.asarray(pressures, dtype=float) * np.asarray(areas, dtype=float)
+    forces *= float(normal_force) / forces.sum()
+    weighted = forces[:, None] * np.asarray(normals_F, dtype=float)
+    return TaxelLoad(
+        forces=np.bincount(taxel, weights=forces, minlength=n),
+        covered_areas=np.bincount(taxel, weights=areas, minlength=n),
+        load_normals=np.stack([np.bincount(taxel, weights=weighted[:, k], minlength=n)
+                               for k in range(3)], axis=1))
+
+
+def contact_shift(depths, areas, volume: float):
+    """The shift s with sum_j areas_j max(0, depths_j + s) = volume [m^3] (> 0), exactly
+    (the sum is piecewise linear and increasing in s); None if nothing can carry it (no
+    finite depth)."""
+    depths = np.asarray(depths, dtype=float)
+    finite = np.isfinite(depths)
+    if not finite.any() or not volume > 0:
+        return None
+    order = np.argsort(-depths[finite])
+    d = depths[finite][order]
+    a = np.asarray(areas, dtype=float)[finite][order]
+    area_sum = np.cumsum(a)
+    moment_sum = np.cumsum(a * d)
+    # With the k deepest samples in contact: s_k = (volume - moment_k) / area_k, valid
+    # when d_k + s_k >= 0 (the k-th is in) and d_{k+1} + s_k <= 0 (the next is out).
+    shift = (volume - moment_sum) / area_sum
+    next_depth = np.append(d[1:], -np.inf)
+    valid = (d + shift >= 0) & (next_depth + shift <= 0)
+    k = int(np.argmax(valid)) if valid.any() else len(d) - 1
+    return float(shift[k])
