@@ -232,7 +232,10 @@ class Scenario:
     directives: list[ModelDirective] = dc.field(default_factory=list)
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(**PLANT_CONFIG))
-    fingertip_contact: FingertipContact = dc.field(default_factory=FingertipContact)
+    # The fast model by default; {model: hydroelastic} is the fine one (README "Simulation
+    # speed": the same readings, a fifth of the time).
+    fingertip_contact: FingertipContact = dc.field(
+        default_factory=lambda: FingertipContact(model="point"))
     duration: float = 8.0
     random_seed: int = 0
     feedback: str = "estimated"

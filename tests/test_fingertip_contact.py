@@ -34,6 +34,9 @@ def test_a_scenario_key_sets_it_and_a_bad_value_is_refused():
     scenario = LoadScenario(scenario_name="sphere_pinch",
                             overrides={"fingertip_contact": {"model": "point"}})
     assert scenario.fingertip_contact == FingertipContact(model="point")
+    fine = LoadScenario(scenario_name="sphere_pinch",
+                        overrides={"fingertip_contact": {"model": "hydroelastic"}})
+    assert fine.fingertip_contact == FingertipContact()
     with pytest.raises(ValueError, match="fingertip_contact.model must be one of"):
         LoadScenario(scenario_name="sphere_pinch",
                      overrides={"fingertip_contact": {"model": "soft"}})

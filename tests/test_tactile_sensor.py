@@ -386,7 +386,8 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
     inputs = {"contact_results": sensor.get_contact_results_input_port(),
               "body_poses": sensor.get_body_poses_input_port(),
               "taxel_parameter_draws": sensor.get_taxel_parameter_draws_input_port(),
-              "noise_draws": sensor.get_noise_draws_input_port()}
+              "noise_draws": sensor.get_noise_draws_input_port(),
+              "geometry_query": sensor.get_geometry_query_input_port()}
     outputs = {"taxel_forces": (sensor.get_taxel_forces_output_port(), K * N),
                "finger_forces": (sensor.get_finger_forces_output_port(), K),
                "contact_points_W": (sensor.get_contact_points_output_port(), 3 * K),
