@@ -41,18 +41,17 @@ PAPER_TABLE2 = {100: (4.81, 0.31), 300: (13.36, 0.97)}
 def system_callbacks() -> dict:
     """Each of our systems' per-tick entry point, for the time split: the station's
     subsystem name -> (its class, the callback's method name). time_simulation finds the
-    callback's profile entry from the method's code, so a renamed one is an error here."""
+    callback's profile entry from the method's code, so a renamed one is an error here.
+    (The gravity compensation is Drake's C++ InverseDynamics: in "plant_and_rest".)"""
     from geodex_drake.systems.admittance import AdmittanceController
     from geodex_drake.systems.force_estimator import ForceEstimator
     from geodex_drake.systems.force_planner import ForcePlanner
-    from geodex_drake.systems.gravity_compensation import GravityCompensation
     from geodex_drake.systems.tactile_sensor import TactileSensorModel
 
     return {"tactile_sensor": (TactileSensorModel, "_update"),
             "force_estimator": (ForceEstimator, "_update"),
             "force_planner": (ForcePlanner, "_replan"),
-            "admittance_controller": (AdmittanceController, "_update"),
-            "gravity_compensation": (GravityCompensation, "_calc")}
+            "admittance_controller": (AdmittanceController, "_update")}
 
 
 def _profile_key(system, method) -> tuple:

@@ -1,10 +1,11 @@
 """GravityCompensation: the actuator torques that hold the robot up against gravity."""
 
-import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
 
 
-class GravityCompensation(LeafSystem):
+class GravityCompensation(Diagram):
     """u = -B^T tau_g(q): fed to plant.get_actuation_input_port(), it cancels gravity
     on the actuated joints, as the real FR3 does internally, so that the joint PDs
     hold their desired positions without a gravity sag.
@@ -17,24 +18,23 @@ class GravityCompensation(LeafSystem):
         - actuation
 
     plant_state: [q; v] (plant.get_state_output_port()). actuation: (num_actuators,)
-    [N*m], in actuator order. Keeps a scratch plant context: one context at a time.
+    [N*m], in actuator order. Drake's InverseDynamics (gravity compensation mode) and a
+    MatrixGain B^T: it is evaluated at every plant step, so it is C++ throughout.
     """
 
     def __init__(self, plant):
         super().__init__()
-        self._plant = plant
-        self._scratch_plant_context = plant.CreateDefaultContext()
-        self._B_T = plant.MakeActuationMatrix().T  # (num_actuators, nv)
-        self._state = self.DeclareVectorInputPort(
-            "plant_state", plant.num_positions() + plant.num_velocities())
-        self._output = self.DeclareVectorOutputPort("actuation", plant.num_actuators(),
-                                                    self._calc)
+        builder = DiagramBuilder()
+        inverse_dynamics = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(
+            plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+        select = builder.AddNamedSystem("actuated_joints",
+                                        MatrixGain(plant.MakeActuationMatrix().T))
+        builder.Connect(inverse_dynamics.get_output_port_generalized_force(),
+                        select.get_input_port())
+        builder.ExportInput(inverse_dynamics.get_input_port_estimated_state(), "plant_state")
+        builder.ExportOutput(select.get_output_port(), "actuation")
+        builder.BuildInto(self)
+        self.set_name("gravity_compensation")
 
-    def get_plant_state_input_port(self): return self._state
-    def get_actuation_output_port(self): return self._output
-
-    def _calc(self, context, output):
-        q = self._state.Eval(context)[:self._plant.num_positions()]
-        self._plant.SetPositions(self._scratch_plant_context, q)
-        tau_g = self._plant.CalcGravityGeneralizedForces(self._scratch_plant_context)
-        output.SetFromVector(-self._B_T @ np.asarray(tau_g))
+    def get_plant_state_input_port(self): return self.GetInputPort("plant_state")
+    def get_actuation_output_port(self): return self.GetOutputPort("actuation")
