@@ -2,6 +2,10 @@
 # Frames: W has z up, the table top surface at z = 0 (models/directives/table.dmd.yaml);
 # grasp contact points and normals are in the object's body frame O (normals into the
 # object). Finger order: thumb, index, middle, ring.
+# Every scenario uses the fast fingertip contact (fingertip_contact: {model: point}, the
+# Scenario default: point contact in the plant, the taxels reading the skin's pressure
+# field rebuilt from the geometry); `--set fingertip_contact.model=hydroelastic` runs the
+# fine one (the compliant hydroelastic skin), about five times slower.
 
 wrench_grasp:
   description: >-

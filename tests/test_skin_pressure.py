@@ -32,9 +32,10 @@ def test_the_cells_cover_the_whole_skin_capsule_once(samples):
     np.testing.assert_allclose(samples.areas[sensed].sum(), LAYOUT.patch_areas.sum(), rtol=1e-6)
     areas = np.bincount(samples.taxel[sensed], samples.areas[sensed], LAYOUT.num_taxels)
     np.testing.assert_allclose(areas, LAYOUT.patch_areas, rtol=0.12)
-    # each taxel's reach bounds its points' distance from it
-    spread = np.linalg.norm(samples.points_F - LAYOUT.positions[samples.taxel], axis=1)
-    assert np.all(spread <= samples.taxel_reach[samples.taxel] + 1e-15)
+    # each block's reach bounds its points' distance from its centre, and blocks are small
+    spread = np.linalg.norm(samples.points_F - samples.block_centres[samples.block], axis=1)
+    assert np.all(spread <= samples.block_reach[samples.block] + 1e-15)
+    assert samples.block_reach.max() < SkinSamples.BLOCK * 5e-4 * 1.5
 
 
 @pytest.mark.parametrize("shape, size, point, distance, normal", [

@@ -35,15 +35,20 @@ SHAPES = ("box", "sphere", "cylinder", "capsule", "half_space")
 class SkinSamples:
     """The sensing surface cut in small patches: points_F (M, 3) [m], outward normals_F
     (M, 3), areas (M,) [m^2] (summing to the surface's area), taxel (M,) the taxel whose
-    Voronoi patch holds each point; taxel_reach (N,) [m] how far a taxel's points lie
-    from its centre at most."""
+    Voronoi patch holds each point. The points are grouped in blocks of neighbours, so
+    that a press tests only the blocks near the object: block (M,) each point's block,
+    block_centres (B, 3) [m], block_reach (B,) [m] how far a block's points lie from its
+    centre at most."""
 
     points_F: np.ndarray
     normals_F: np.ndarray
     areas: np.ndarray
     taxel: np.ndarray
-    taxel_reach: np.ndarray
+    block: np.ndarray
+    block_centres: np.ndarray
+    block_reach: np.ndarray
 
+    BLOCK = 6  # points per block side
     @classmethod
     def of(cls, layout: TaxelLayout, spacing: float = 5e-4) -> "SkinSamples":
         """Exact-area cells of about `spacing` [m] on the whole skin capsule of `layout`:
@@ -74,12 +79,23 @@ class SkinSamples:
         points = np.concatenate([cap_n * r, body_points, base_n * r - [0.0, 0.0, length]])
         normals = np.concatenate([cap_n, body_n, base_n])
         areas = np.concatenate([cap_areas, body_areas, cap_areas])
-        taxel = nearest_taxels(layout, points)
-        spread = np.sqrt(((points - layout.positions[taxel]) ** 2).sum(axis=1))
-        reach = np.zeros(layout.num_taxels)
-        np.maximum.at(reach, taxel, spread)
-        return cls(points_F=points, normals_F=normals, areas=areas, taxel=taxel,
-                   taxel_reach=reach)
+        blocks = [_grid_blocks(rows, n_azimuth, cls.BLOCK) for rows in (n_polar, n_z, n_polar)]
+        block = np.concatenate([b + sum(int(c.max()) + 1 for c in blocks[:k])
+                                for k, b in enumerate(blocks)])
+        weight = np.bincount(block, areas)
+        centres = np.stack([np.bincount(block, areas * points[:, k]) for k in range(3)],
+                           axis=1) / weight[:, None]
+        reach = np.zeros(len(weight))
+        np.maximum.at(reach, block, np.sqrt(((points - centres[block]) ** 2).sum(axis=1)))
+        return cls(points_F=points, normals_F=normals, areas=areas,
+                   taxel=nearest_taxels(layout, points), block=block, block_centres=centres,
+                   block_reach=reach)
+
+
+def _grid_blocks(rows: int, columns: int, size: int) -> np.ndarray:
+    """Block ids of a rows x columns grid (row-major) cut in size x size blocks."""
+    i, k = np.meshgrid(np.arange(rows), np.arange(columns), indexing="ij")
+    return ((i // size) * -(-columns // size) + k // size).reshape(-1)
 
 
 def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
@@ -151,30 +167,31 @@ def _cylinder(p, radius, half_length):
 
 def skin_on_shape_load(layout: TaxelLayout, samples: SkinSamples, shape: str, size,
                        R_GF, p_GF, normal_force: float, stiffness: float, *,
-                       max_shift: float = 0.002) -> TaxelLoad:
+                       max_shift: float = 0.001) -> TaxelLoad:
     """The taxel loads of the skin pressed with `normal_force` [N] onto a shape (see the
     module docstring): the shape (`signed_distance`) is in G, the fingertip's pose in G is
     R_GF (3, 3), p_GF (3,) [m]. stiffness: E / r [Pa/m]. No force: no load.
 
-    Only the patches of the taxels that can touch are pressed: a signed distance changes
-    no faster than the distance, so a taxel whose centre is D from the shape has no point
-    nearer than D - taxel_reach; those with D - taxel_reach < max_shift [m] are taken, and
+    Only the blocks of points that can touch are pressed: a signed distance changes no
+    faster than the distance, so a block whose centre is D from the shape has no point
+    nearer than D - block_reach; those with D - block_reach < max_shift [m] are taken, and
     if the solved shift is larger than that, the whole skin is."""
     load = TaxelLoad.zeros(layout.num_taxels)
     if not float(normal_force) > 0:
         return load
     R_GF, p_GF = np.asarray(R_GF, dtype=float), np.asarray(p_GF, dtype=float)
-    centre_distance, _ = signed_distance(shape, size, layout.positions @ R_GF.T + p_GF,
+    centre_distance, _ = signed_distance(shape, size, samples.block_centres @ R_GF.T + p_GF,
                                          with_normals=False)
-    near_taxels = centre_distance - samples.taxel_reach < max_shift
-    for chosen in (np.flatnonzero(near_taxels[samples.taxel]), np.arange(len(samples.areas))):
+    near = centre_distance - samples.block_reach < max_shift
+    for chosen in (np.flatnonzero(near[samples.block]), np.arange(len(samples.areas))):
         points_G = samples.points_F[chosen] @ R_GF.T + p_GF
         distance, _ = signed_distance(shape, size, points_G, with_normals=False)
         areas = samples.areas[chosen]
         shift = contact_shift(-distance, areas, float(normal_force) / float(stiffness))
-        if shift is None:
+        whole = len(chosen) == len(samples.areas)
+        if shift is None and whole:
             return load
-        if shift < max_shift or len(chosen) == len(samples.areas):
+        if whole or (shift is not None and shift < max_shift):
             break
     touching = -distance + shift > 0
     _, outward_G = signed_distance(shape, size, points_G[touching])
