@@ -2,10 +2,11 @@
 # Frames: W has z up, the table top surface at z = 0 (models/directives/table.dmd.yaml);
 # grasp contact points and normals are in the object's body frame O (normals into the
 # object). Finger order: thumb, index, middle, ring.
-# Every scenario uses the fast fingertip contact (fingertip_contact: {model: point}, the
+# The scenarios use the fast fingertip contact (fingertip_contact: {model: point}, the
 # Scenario default: point contact in the plant, the taxels reading the skin's pressure
-# field rebuilt from the geometry); `--set fingertip_contact.model=hydroelastic` runs the
-# fine one (the compliant hydroelastic skin), about five times slower.
+# field rebuilt from the geometry), all but screwdriver_pivot (see there);
+# `--set fingertip_contact.model=hydroelastic` runs the fine one (the compliant
+# hydroelastic skin), about five times slower.
 
 wrench_grasp:
   description: >-
@@ -183,6 +184,10 @@ screwdriver_pivot:
   directives:
   - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
   - add_directives: {file: package://geodex_models/directives/objects/screwdriver_pivot.dmd.yaml}
+  # The fine skin: a 2-finger pinch of the leaning handle needs the pressure patches'
+  # torsional friction about the pinch axis, which point contact lacks (with the fast
+  # model the screwdriver turned 13 deg in the pinch within 0.5 s and fell).
+  fingertip_contact: {model: hydroelastic}
   duration: 9.0
   grasp:
     fingers: [thumb, index]
