@@ -36,11 +36,17 @@ def test_bench_rejects_bad_arguments():
 def test_bench_sim_reports_the_real_time_factor_and_the_split(tmp_path):
     out = tmp_path / "sim.json"
     result = subprocess.run(
-        [sys.executable, "-m", "geodex_drake", "bench", "sim", "sphere_pinch", "--duration", "0.2",
-         "--json", str(out)], capture_output=True, text=True, timeout=300)
+        [sys.executable, "-m", "geodex_drake", "bench", "sim", "sphere_pinch", "--duration", "1.0",
+         "--set", "tactile.enable_noise=false", "--json", str(out)],
+        capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     report = json.loads(out.read_text())
-    assert report["real_time_factor"] > 0 and report["duration_s"] == 0.2
+    assert report["real_time_factor"] > 0 and report["duration_s"] == 1.0
+    assert report["overrides"] == {"tactile": {"enable_noise": False}, "duration": 1.0}
+    # the pinch touches by 1 s: some of the 168 taxels read, never more than there are
+    assert report["taxels"] == 168
+    assert 0 < report["taxels_read_at_once"] <= report["taxels_read"] <= 168
+    assert "taxels that read:" in result.stdout
     assert set(report["share"]) == {*system_callbacks(), "plant_and_rest"}
     for name in system_callbacks():
         assert report["share"][name] > 0, name  # its callback was found in the profile
