@@ -112,6 +112,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                          controller.get_desired_forces_input_port(), num_extrinsic)
     _connect_finger_part(builder, feedback_system.get_estimated_forces_output_port(),
                          controller.get_observed_forces_input_port(), num_extrinsic)
+    builder.Connect(feedback_system.get_observable_output_port(),
+                    controller.get_observable_input_port())
     builder.Connect(sensor.get_in_contact_output_port(), controller.get_in_contact_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_plant_state_input_port())
     builder.Connect(controller.get_hand_desired_state_output_port(),

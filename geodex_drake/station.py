@@ -73,6 +73,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
           reading is saturated (status SATURATED), else 0.
       force_estimator.missing_fingers: (4,) 1 for each grasp finger that does not touch,
           else 0.
+      force_estimator.observable_W: (12 * 12,) the projector onto the finger forces the
+          estimate can show (ForceEstimator); raw_forces.observable_W: the normals'.
       raw_forces.estimated_forces_W, raw_forces.status: the same from the raw readings
           along the measured normals (the baseline).
       force_planner.desired_forces_W: (3 (4 + E),) the planned force, in W [N].

@@ -128,6 +128,62 @@ def test_estimator_raw_baseline_and_too_few_contacts():
     np.testing.assert_array_equal(update.get_vector(0).value()[3:], 0.0)
 
 
+def _observable(estimator, context):
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    P = update.get_vector(4).value().reshape(12, 12)
+    np.testing.assert_allclose(P, estimator.observable(context), atol=1e-15)
+    return P
+
+
+def test_estimator_observable_is_the_projector_onto_its_map():
+    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+    P = _observable(estimator, context)
+    K = LinearEstimator.build(grasp_in_world(), "projection").K  # (9, 3)
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    np.testing.assert_allclose(P[:9, :9] @ K, K, atol=1e-12)  # the estimate's moves pass
+    assert round(np.trace(P)) == np.linalg.matrix_rank(K) == 3
+    np.testing.assert_array_equal(P[9:], 0.0)  # the ring finger does not touch
+
+
+def test_two_fingers_on_one_face_hide_their_squeeze_from_the_observable_error():
+    """The wrench's grasp: index and middle on one face, the thumb opposite. The squeeze
+    between index and middle along the face is an equilibrium force no reading sees: the
+    projector removes it, and keeps the normal components."""
+    points = np.array([[0, -0.015, 0], [-0.02, 0.015, 0], [0.02, 0.015, 0], [0, 0, 0.1]])
+    normals = np.array([[0, 1, 0], [0, -1, 0], [0, -1, 0], [1, 0, 0]], dtype=float)
+    estimator = ForceEstimator(params=ForceEstimatorParams(),
+                               object_params=ObjectParams(mass=0.3, com=[0, 0, 0]))
+    context = estimator.CreateDefaultContext()
+    estimator.get_finger_forces_input_port().FixValue(context, [3.0, 1.5, 1.5, 0.0])
+    estimator.get_contact_points_input_port().FixValue(context, points.ravel())
+    estimator.get_contact_normals_input_port().FixValue(context, normals.ravel())
+    estimator.get_in_contact_input_port().FixValue(context, IN_CONTACT)
+    estimator.get_X_WO_input_port().FixValue(context, RigidTransform())
+    P = _observable(estimator, context)
+    assert round(np.trace(P)) == 2  # singular values 1, 0.62 and 0 (issue 14)
+    squeeze = np.zeros(12)
+    squeeze[3:6], squeeze[6:9] = [1, 0, 0], [-1, 0, 0]
+    np.testing.assert_allclose(P @ squeeze, 0.0, atol=1e-12)
+    press = np.zeros(12)
+    press[0:3], press[3:6], press[6:9] = [0, 2, 0], [0, -1, 0], [0, -1, 0]
+    np.testing.assert_allclose(P @ press, press, atol=1e-12)
+
+
+def test_raw_observable_is_the_normal_components():
+    raw = ForceEstimator(params=ForceEstimatorParams(method="raw"), object_params=OBJECT)
+    context = raw.CreateDefaultContext()
+    fix_contacts(raw, context)
+    P = _observable(raw, context)
+    _, N = world()
+    expected = np.zeros((12, 12))
+    for k in range(3):
+        expected[3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.outer(N[k], N[k])
+    np.testing.assert_allclose(P, expected, atol=1e-12)
+
+
 def test_estimator_reports_degenerate_contacts():
     estimator = ForceEstimator(params=ForceEstimatorParams(fingers=["thumb", "index"]),
                                object_params=ObjectParams(mass=0.1, com=[0.0, 0.02, 0.0]))
@@ -558,10 +614,64 @@ def test_a_lone_touching_finger_holds_while_the_other_closes(hand_plant):
     (AdmittanceParams(stiffness=0.0), r"AdmittanceParams.stiffness must be finite and > 0, got 0"),
     (AdmittanceParams(max_joint_speed=-1.0), r"AdmittanceParams.max_joint_speed must be"),
     (AdmittanceParams(closing_force=-1.0), r"AdmittanceParams.closing_force must be >= 0"),
+    (AdmittanceParams(error="normal"), r"AdmittanceParams.error must be one of"),
 ])
 def test_admittance_bad_parameters(hand_plant, params, pattern):
     with pytest.raises(ValueError, match=pattern):
         AdmittanceController(hand_plant, params=params)
+
+
+def test_observable_error_acts_only_on_what_the_observed_force_shows(hand_plant):
+    """error "observable": the step is K^-1 J^T (P e) per finger; an error that P removes
+    moves nothing, where the paper's full error moves the finger."""
+    plant_context = hand_plant.CreateDefaultContext()
+    hand = hand_plant.GetModelInstanceByName("allegro_hand")
+    q = hand_plant.GetPositions(plant_context, hand)
+    q[1:4] = [0.4, 0.3, 0.2]
+    hand_plant.SetPositions(plant_context, hand, q)
+    x = hand_plant.GetPositionsAndVelocities(plant_context)
+    n = np.array([0.0, 0.6, 0.8])
+    P = np.zeros((12, 12))
+    P[3:6, 3:6] = np.outer(n, n)  # the index finger's normal only
+    desired, observed = np.zeros(12), np.zeros(12)
+    desired[3:6] = [1.0, 0.2, -0.3]
+    steps = {}
+    for error in ("full", "observable"):
+        params = AdmittanceParams(stiffness=25.0, max_joint_speed=100.0, error=error)
+        controller = AdmittanceController(hand_plant, params=params)
+        context = controller.CreateDefaultContext()
+        controller.get_desired_forces_input_port().FixValue(context, desired)
+        controller.get_observed_forces_input_port().FixValue(context, observed)
+        controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+        controller.get_plant_state_input_port().FixValue(context, x)
+        controller.get_observable_input_port().FixValue(context, P.ravel())
+        steps[error] = controller.joint_step(context)
+        if error == "observable":
+            tangent = np.zeros(12)
+            tangent[3:6] = [1.0, 0.0, 0.0]  # orthogonal to n: invisible
+            controller.get_desired_forces_input_port().FixValue(context, tangent)
+            np.testing.assert_array_equal(controller.joint_step(context), 0.0)
+    J = hand_plant.CalcJacobianTranslationalVelocity(
+        plant_context, JacobianWrtVariable.kV, hand_plant.GetFrameByName("index_tip"),
+        np.zeros(3), hand_plant.world_frame(), hand_plant.world_frame())
+    J_hand = np.stack([hand_plant.GetVelocitiesFromArray(hand, row) for row in J])
+    e = desired[3:6]
+    np.testing.assert_allclose(steps["full"], J_hand.T @ e / 25.0, atol=1e-12)
+    np.testing.assert_allclose(steps["observable"], J_hand.T @ (np.outer(n, n) @ e) / 25.0,
+                               atol=1e-12)
+    assert np.max(np.abs(steps["full"] - steps["observable"])) > 1e-4
+
+
+def test_observable_error_needs_its_input(hand_plant):
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(error="observable"))
+    context = controller.CreateDefaultContext()
+    x = hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext())
+    controller.get_desired_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+    controller.get_plant_state_input_port().FixValue(context, x)
+    with pytest.raises(RuntimeError, match="needs the observable_W input"):
+        controller.joint_step(context)
 
 
 def test_damped_least_squares_moves_the_fingertip_along_its_force_error(hand_plant):

@@ -12,6 +12,7 @@ from geodex_drake.systems.common import check_fingers, check_positive
 
 
 LAWS = ("jacobian_transpose", "damped_least_squares")
+ERRORS = ("full", "observable")
 
 
 @dc.dataclass
@@ -27,7 +28,10 @@ class AdmittanceParams:
     dq = J^T (J J^T + damping^2 I)^-1 (compliance e), which moves each fingertip along
     its force error [compliance: m/N per update; damping: m], where J^T e also moves it
     across (J J^T is not isotropic), loading friction that a normal-force sensor cannot
-    see."""
+    see.
+    error: "full", the paper's e = f_des - f_obs, or "observable", e = P (f_des - f_obs)
+    with P the observed force's projector (ForceEstimator's observable_W): only the part
+    of the error that the observed force can show is acted on (see the controller)."""
 
     period: float = 0.01
     stiffness: float = 30.0
@@ -37,6 +41,7 @@ class AdmittanceParams:
     law: str = "jacobian_transpose"
     compliance: float = 0.0005
     damping: float = 0.01
+    error: str = "full"
 
     def check(self) -> None:
         """Raises ValueError naming a field whose value the controller cannot use. (The
@@ -45,6 +50,9 @@ class AdmittanceParams:
                        max_joint_speed=self.max_joint_speed)
         if self.law not in LAWS:
             raise ValueError(f"AdmittanceParams.law must be one of {LAWS}, got {self.law!r}")
+        if self.error not in ERRORS:
+            raise ValueError(f"AdmittanceParams.error must be one of {ERRORS}, got "
+                             f"{self.error!r}")
         check_positive("AdmittanceParams", compliance=self.compliance, damping=self.damping)
         if not np.isfinite(self.closing_force) or self.closing_force < 0:
             raise ValueError(f"AdmittanceParams.closing_force must be >= 0, got "
@@ -63,6 +71,7 @@ class AdmittanceController(LeafSystem):
         - in_contact
         - plant_state
         - hand_reference_state (optional)
+        - observable_W (for error "observable")
         output_ports:
         - hand_desired_state
 
@@ -76,6 +85,15 @@ class AdmittanceController(LeafSystem):
     hand_reference_state: (2 n_hand,) [q_ref; v_ref], a planned motion of the hand's
         joints (e.g. the fingers' part of a pivot) [rad, rad/s]; optional. When
         connected, each update also moves q_d by v_ref * period, and v_d = v_ref.
+    observable_W: (12 * 12,) row-major projector P onto the finger forces the observed
+        force can show (ForceEstimator.observable_W of the estimator fed back); needed
+        with params.error "observable", where the law acts on e = P (f_des - f_obs).
+        Why: the observed force moves only in range(P) as the readings change, so an
+        error component outside it never decreases however the fingers move; integrated,
+        it winds up (the wrench's index and middle on one face: their squeeze along the
+        face is invisible to every normal-force reading). For the raw readings P keeps
+        each finger's normal component, so the baseline compares readings with the
+        desired normal forces.
     hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
         plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
         reference.
@@ -116,6 +134,7 @@ class AdmittanceController(LeafSystem):
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities())
         self._reference = self.DeclareVectorInputPort("hand_reference_state", 2 * n_hand)
+        self._observable = self.DeclareVectorInputPort("observable_W", (3 * n) ** 2)
         self._n_hand = n_hand
         # The state is the desired state [q_d; v_d] (v_d = 0 without a reference).
         self._desired_state = self.DeclareDiscreteState(np.r_[default_q, np.zeros(n_hand)])
@@ -128,6 +147,7 @@ class AdmittanceController(LeafSystem):
     def get_in_contact_input_port(self): return self._in_contact
     def get_plant_state_input_port(self): return self._plant_state
     def get_hand_reference_state_input_port(self): return self._reference
+    def get_observable_input_port(self): return self._observable
     def get_hand_desired_state_output_port(self): return self._output
 
     def SetDesiredPositions(self, context, q_d) -> None:
@@ -149,6 +169,13 @@ class AdmittanceController(LeafSystem):
         self._plant.SetPositionsAndVelocities(self._scratch_plant_context, x)
         error = np.reshape(self._desired_forces.Eval(context), (-1, 3)) \
             - np.reshape(self._observed_forces.Eval(context), (-1, 3))
+        if self._params.error == "observable":
+            if not self._observable.HasValue(context):
+                raise RuntimeError("AdmittanceController: error 'observable' needs the "
+                                   "observable_W input (ForceEstimator.observable_W)")
+            n = len(FINGERS)
+            P = np.reshape(self._observable.Eval(context), (3 * n, 3 * n))
+            error = (P @ error[:n].reshape(-1)).reshape(n, 3)
         touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))

@@ -48,6 +48,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
         - status
         - saturated_fingers
         - missing_fingers
+        - observable_W
 
     finger_forces: (4,) each fingertip's raw normal force reading [N].
     contact_points_W: (4*3,) each fingertip's centre of pressure in W [m].
@@ -77,6 +78,15 @@ class ForceEstimator(ContactInputs, LeafSystem):
         else 0 (whatever the status).
     missing_fingers: (4,) 1 for each grasp finger that does not touch (in_contact 0: a
         contact lost, or not yet made), else 0 (touching, or not in the grasp).
+    observable_W: (12 * 12,) row-major, the orthogonal projector P onto the finger forces
+        this output can tell apart: the range of its map from the readings, restricted
+        to the four fingers' stacked forces in W. estimated_forces_W = K m + b moves only
+        in range(K) as the readings m change, so a force error outside it (e.g. the
+        squeeze between two fingers on one face, along the face) never shows in the
+        estimate; a controller that acts on P (f_des - f_est) does not wind up on it. For
+        the raw readings (and the TOO_FEW_CONTACTS / DEGENERATE fallback) K is the
+        touching fingers' normals, so P is n n^T per finger: the normal components.
+        Zero for the fingers that do not touch.
 
     The estimate is recomputed every `period` from the inputs and held in discrete state.
     Its affine map (a LinearEstimator, K and b of f = K m + b) is precomputed per contact
@@ -122,6 +132,9 @@ class ForceEstimator(ContactInputs, LeafSystem):
                                                              self._saturated_state)
         self._missing_output = self.DeclareStateOutputPort("missing_fingers",
                                                            self._missing_state)
+        self._observable_state = self.DeclareDiscreteState((3 * n) ** 2)
+        self._observable_output = self.DeclareStateOutputPort("observable_W",
+                                                              self._observable_state)
 
     # Port getters (and the contact inputs' from ContactInputs).
     def get_finger_forces_input_port(self): return self._finger_forces
@@ -130,28 +143,43 @@ class ForceEstimator(ContactInputs, LeafSystem):
     def get_status_output_port(self): return self._status_output
     def get_saturated_fingers_output_port(self): return self._saturated_output
     def get_missing_fingers_output_port(self): return self._missing_output
+    def get_observable_output_port(self): return self._observable_output
 
     def estimate(self, context) -> tuple[np.ndarray, Status]:
         """The estimate from the inputs now: (estimated_forces_W, status)."""
+        forces, status, _ = self._estimate(context)
+        return forces, status
+
+    def observable(self, context) -> np.ndarray:
+        """The projector of observable_W from the inputs now, (12, 12)."""
+        return self._estimate(context)[2]
+
+    def _estimate(self, context):
+        """(estimated_forces_W, status, observable projector (12, 12))."""
         touching, inputs = self._read_contacts(context, self._params.fingers)
         readings = np.asarray(self._finger_forces.Eval(context))
         normals = np.reshape(inputs["normals_W"], (-1, 3))
         raw = scatter_forces(readings[touching, None] * normals[touching], touching,
                              self._num_extrinsic)
+        raw_map = np.zeros((3 * len(touching), len(touching)))
+        for k, finger in enumerate(touching):
+            raw_map[3 * k:3 * k + 3, k] = normals[finger]
+        raw_observable = _finger_projector(raw_map, touching)
         if len(touching) < 2:
-            return raw, Status.TOO_FEW_CONTACTS
+            return raw, Status.TOO_FEW_CONTACTS, raw_observable
         ok = (Status.SATURATED if self._saturated_fingers(context, touching).any()
               else Status.OK)
         if self._params.method == "raw":
-            return raw, ok
+            return raw, ok, raw_observable
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,
                                     **inputs)
         try:
             estimator = self._estimators.estimator(contacts)
         except DegenerateContactsError:
-            return raw, Status.DEGENERATE
+            return raw, Status.DEGENERATE, raw_observable
         forces = estimator.estimate(readings[touching])
-        return scatter_forces(forces, touching, self._num_extrinsic), ok
+        return (scatter_forces(forces, touching, self._num_extrinsic), ok,
+                _finger_projector(estimator.K[:3 * len(touching)], touching))
 
     def finger_flags(self, context) -> tuple[np.ndarray, np.ndarray]:
         """The flags from the inputs now: (saturated_fingers, missing_fingers), (4,) each."""
@@ -172,9 +200,26 @@ class ForceEstimator(ContactInputs, LeafSystem):
         return flags
 
     def _update(self, context, discrete_state):
-        forces, status = self.estimate(context)
+        forces, status, observable = self._estimate(context)
+        discrete_state.get_mutable_vector(self._observable_state).SetFromVector(
+            observable.reshape(-1))
         saturated, missing = self.finger_flags(context)
         discrete_state.get_mutable_vector(self._forces_state).SetFromVector(forces)
         discrete_state.get_mutable_vector(self._status_state).SetFromVector([float(status)])
         discrete_state.get_mutable_vector(self._saturated_state).SetFromVector(saturated)
         discrete_state.get_mutable_vector(self._missing_state).SetFromVector(missing)
+
+
+def _finger_projector(K_fingers, touching, rank_tolerance: float = 1e-9) -> np.ndarray:
+    """The orthogonal projector (12, 12) onto the range of K_fingers (3 k, k): the map from
+    the k touching fingers' readings to their forces, placed at the blocks of `touching`
+    (finger indices). Directions with a singular value below rank_tolerance times the
+    largest are not in the range."""
+    projector = np.zeros((3 * len(FINGERS), 3 * len(FINGERS)))
+    if not len(touching):
+        return projector
+    U, S, _ = np.linalg.svd(np.asarray(K_fingers, dtype=float), full_matrices=False)
+    U = U[:, S > rank_tolerance * max(S.max(initial=0.0), np.finfo(float).tiny)]
+    rows = (3 * np.asarray(touching)[:, None] + np.arange(3)).ravel()
+    projector[np.ix_(rows, rows)] = U @ U.T
+    return projector
