@@ -161,10 +161,11 @@ class ForceEstimator(ContactInputs, LeafSystem):
         normals = np.reshape(inputs["normals_W"], (-1, 3))
         raw = scatter_forces(readings[touching, None] * normals[touching], touching,
                              self._num_extrinsic)
-        raw_map = np.zeros((3 * len(touching), len(touching)))
-        for k, finger in enumerate(touching):
-            raw_map[3 * k:3 * k + 3, k] = normals[finger]
-        raw_observable = _finger_projector(raw_map, touching)
+        raw_observable = np.zeros((3 * len(FINGERS), 3 * len(FINGERS)))
+        for finger in touching:  # the map m -> m_i n_i: its range is each normal
+            n_i = normals[finger] / np.linalg.norm(normals[finger])
+            raw_observable[3 * finger:3 * finger + 3, 3 * finger:3 * finger + 3] = np.outer(
+                n_i, n_i)
         if len(touching) < 2:
             return raw, Status.TOO_FEW_CONTACTS, raw_observable
         ok = (Status.SATURATED if self._saturated_fingers(context, touching).any()
