@@ -137,15 +137,13 @@ def _box(p, half):
     q = np.abs(p) - half
     outside = np.maximum(q, 0.0)
     out_length = np.sqrt((outside**2).sum(axis=1))
-    inside = np.minimum(q.max(axis=1), 0.0)
     sign = np.where(p < 0, -1.0, 1.0)
-    normal = np.zeros_like(p)
-    is_out = out_length > 0
-    normal[is_out] = sign[is_out] * outside[is_out] / out_length[is_out, None]
-    axis = q.argmax(axis=1)
-    rows = np.flatnonzero(~is_out)
-    normal[rows, axis[rows]] = sign[rows, axis[rows]]
-    return out_length + inside, normal
+    # outside: along the offset from the box; inside: the nearest face's normal
+    face = q == q.max(axis=1, keepdims=True)
+    face &= np.cumsum(face, axis=1) == 1  # one face where two are equally near
+    normal = sign * np.where((out_length > 0)[:, None],
+                             outside / np.where(out_length > 0, out_length, 1.0)[:, None], face)
+    return out_length + np.minimum(q.max(axis=1), 0.0), normal
 
 
 def _cylinder(p, radius, half_length):
@@ -183,12 +181,18 @@ def skin_on_shape_load(layout: TaxelLayout, samples: SkinSamples, shape: str, si
     centre_distance, _ = signed_distance(shape, size, samples.block_centres @ R_GF.T + p_GF,
                                          with_normals=False)
     near = centre_distance - samples.block_reach < max_shift
-    for chosen in (np.flatnonzero(near[samples.block]), np.arange(len(samples.areas))):
+    volume = float(normal_force) / float(stiffness)
+    for chosen in (np.flatnonzero(near[samples.block]), None):
+        whole = chosen is None
+        if whole:
+            chosen = np.arange(len(samples.areas))
         points_G = samples.points_F[chosen] @ R_GF.T + p_GF
         distance, _ = signed_distance(shape, size, points_G, with_normals=False)
+        if not whole:  # a point farther than max_shift cannot touch if the shift is less
+            close = distance < max_shift
+            chosen, points_G, distance = chosen[close], points_G[close], distance[close]
         areas = samples.areas[chosen]
-        shift = contact_shift(-distance, areas, float(normal_force) / float(stiffness))
-        whole = len(chosen) == len(samples.areas)
+        shift = contact_shift(-distance, areas, volume)
         if shift is None and whole:
             return load
         if whole or (shift is not None and shift < max_shift):
