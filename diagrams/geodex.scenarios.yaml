@@ -11,6 +11,10 @@
 wrench_grasp:
   description: >-
     3-finger grasp of a 0.3 kg wrench (mu 0.9), hold, lift 5 cm and put back (paper Fig. 8, 12).
+  plant_config: &fast_plant
+    time_step: 0.002
+    discrete_contact_approximation: sap
+    contact_model: hydroelastic_with_fallback
   object: wrench
   directives:
   - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
@@ -65,6 +69,7 @@ wrench_grasp:
 sphere_pinch:
   description: >-
     2-finger pinch (thumb and index) of a 0.082 kg sphere, held still (paper Fig. 11).
+  plant_config: *fast_plant
   object: sphere
   directives:
   - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
@@ -107,6 +112,7 @@ sphere_pinch:
 cylinder_grasp:
   description: >-
     4-finger grasp of a 0.36 kg cylinder (diameter 0.11 m), hold and lift 5 cm (paper Fig. 13).
+  plant_config: *fast_plant
   object: cylinder
   directives:
   - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}
@@ -137,6 +143,7 @@ cube_pivot:
   description: >-
     2-finger pivot of a 0.15 kg, 8 cm cube about its vertical edge on the table, yaw 58 -> 30 deg
     (paper Fig. 9, 14, 16).
+  plant_config: *fast_plant
   object: cube
   directives:
   - add_directives: {file: package://geodex_models/directives/fr3_allegro_table.dmd.yaml}

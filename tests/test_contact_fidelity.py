@@ -1,6 +1,6 @@
 """The fast fingertip contact (point contact, the taxels reading the skin's pressure field
-rebuilt from the geometry) against the fine one (the compliant hydroelastic skin): the index
-fingertip pressed by a constant force on a flat and on curved objects, at several loads,
+rebuilt from the geometry; at the fast scenarios' 2 ms step) against the fine one (the
+compliant hydroelastic skin, 1 ms): the index fingertip pressed by a constant force on a flat and on curved objects, at several loads,
 offsets and angles, each settled in simulation with each model and read by the ideal
 tactile sensor.
 
@@ -21,13 +21,17 @@ from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from geodex_drake.control import AddGeodexControl  # noqa: F401  (the station's wiring)
 from geodex_drake.models import PLANT_CONFIG, AddGeodexPlant, TaxelLayout, model_url
 from geodex_drake.models.fingertip_contact import FingertipContact, SetFingertipContact
+from geodex_drake.scenario import LoadScenario
 from geodex_drake.systems.tactile_sensor import TactileSensorModel, TactileSensorParams
 
 FINE = FingertipContact()
 FAST = FingertipContact(model="point")
+# Each model at its plant step: the model files' for the fine skin, the fast scenarios' for
+# point contact (diagrams/geodex.scenarios.yaml).
+TIME_STEP = {"hydroelastic": PLANT_CONFIG["time_step"],
+             "point": LoadScenario(scenario_name="wrench_grasp").plant_config.time_step}
 INDEX = 1  # the sensor's finger order: thumb, index, middle, ring
 HAND_Q = np.zeros(16)
 HAND_Q[[5, 6, 9, 10]] = 1.5  # middle and ring curled out of the way, index straight
@@ -62,8 +66,8 @@ def _press(contact, kind, load, angle_deg, offset, *, skin_pressure=True):
     skin_pressure False leaves the sensor's geometry_query unconnected: a point contact's
     force is then spread over the nearby taxels."""
     builder = DiagramBuilder()
-    plant, scene_graph, parser = AddGeodexPlant(
-        builder, plant_config=MultibodyPlantConfig(**PLANT_CONFIG))
+    config = MultibodyPlantConfig(**dict(PLANT_CONFIG, time_step=TIME_STEP[contact.model]))
+    plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=config)
     (hand,) = parser.AddModels(url=model_url("allegro_hand"))
     SetFingertipContact(plant, scene_graph, contact)
     plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
