@@ -49,7 +49,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
 
     Args:
         object_body: the manipulated body; its pose places the COM.
-        feedback: "estimated" closes the loop on the estimator, "raw" on the raw readings.
+        feedback: "estimated" closes the loop on the estimator, "raw" on the raw readings,
+            "none" opens it (the control condition): the controller sees no force error
+            and closes no finger, so the hand holds its grasp positions (and follows
+            hand_reference_state); the estimator and the raw baseline still run.
         extrinsic_points_W, extrinsic_normals_W: fixed environment contacts (e.g. the
             pivot on the table), (num_extrinsic, 3) in W, normals into the object.
         planned_contacts: plan the force trajectory along these contacts (pivoting)
@@ -105,13 +108,17 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         _connect_contacts(builder, sensor, pose, planner_system, extrinsic_points,
                           extrinsic_normals)
 
+    if feedback == "none":
+        admittance = dc.replace(admittance, closing_force=0.0)
     controller = builder.AddNamedSystem("admittance_controller", AdmittanceController(
         plant, params=admittance, hand_model_instance=hand))
-    feedback_system = estimator_system if feedback == "estimated" else raw_system
+    feedback_system = raw_system if feedback == "raw" else estimator_system
     _connect_finger_part(builder, planner_system.get_desired_forces_output_port(),
                          controller.get_desired_forces_input_port(), num_extrinsic)
-    _connect_finger_part(builder, feedback_system.get_estimated_forces_output_port(),
-                         controller.get_observed_forces_input_port(), num_extrinsic)
+    observed = (planner_system.get_desired_forces_output_port() if feedback == "none"
+                else feedback_system.get_estimated_forces_output_port())  # none: no error
+    _connect_finger_part(builder, observed, controller.get_observed_forces_input_port(),
+                         num_extrinsic)
     builder.Connect(feedback_system.get_observable_output_port(),
                     controller.get_observable_input_port())
     builder.Connect(sensor.get_in_contact_output_port(), controller.get_in_contact_input_port())

@@ -70,9 +70,10 @@ class ExperimentResult:
     metrics: dict = dc.field(default_factory=dict)
 
     @property
-    def observed(self) -> np.ndarray:
-        """The force that was fed back: the estimate or the raw readings."""
-        return self.estimated if self.feedback == "estimated" else self.raw
+    def observed(self) -> np.ndarray | None:
+        """The force that was fed back: the estimate or the raw readings; None with
+        feedback "none"."""
+        return {"estimated": self.estimated, "raw": self.raw}.get(self.feedback)
 
     @property
     def success(self) -> bool:
@@ -224,7 +225,8 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
                                        and lift >= spec.min_lift_fraction * spec.lift_height)
     still = (displacement is not None and displacement <= spec.max_displacement
              and (spec.max_rotation is None or rotation <= spec.max_rotation))
-    metrics = {"force_error_N": error(result.observed), "force_error_true_N": error(result.true),
+    metrics = {"force_error_N": None if result.observed is None else error(result.observed),
+               "force_error_true_N": error(result.true),
                "object_rotation_deg": rotation, "object_displacement_m": displacement,
                "lift_m": lift, "success": bool(still and lifted)}
     if scenario.pivot is not None:

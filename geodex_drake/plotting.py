@@ -136,8 +136,9 @@ def PlotForceTraces(result, filename, *, fingers=None, dpi: int = 110) -> Path:
             ylabel = f"{finger}\n|f| [N] (no plan)"
         axis.plot(times, value("desired"), color=COLORS["desired"], linestyle="--",
                   linewidth=1.8, label="desired")
-        axis.plot(times, value(feedback), color=COLORS[feedback], linewidth=1.4,
-                  label=f"{feedback} (fed back)")
+        shown = feedback if feedback != "none" else "estimated"
+        axis.plot(times, value(shown), color=COLORS[shown], linewidth=1.4,
+                  label=f"{shown} ({'fed back' if feedback != 'none' else 'not fed back'})")
         axis.plot(times, value("true"), color=COLORS["true"], linewidth=1.0, alpha=0.8,
                   label="true")
         axis.set_ylabel(ylabel)

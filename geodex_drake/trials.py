@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geodex_drake.systems.common import FEEDBACK
+from geodex_drake.systems.common import COMPARED_FEEDBACK, FEEDBACK
 
 CONTACT_SHIFT = 0.001  # [m] the largest shift of a contact point along each tangent
 ANGLE_PERIOD = 0.1  # [s] a pivot's angle is recorded this often
@@ -128,7 +128,7 @@ def _merge(base: dict, extra: dict) -> dict:
     return merged
 
 
-def make_specs(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
+def make_specs(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed: int = 0,
                overrides=None) -> list[TrialSpec]:
     """The n trials per feedback signal of a run: trial i has seed `seed + i` and the same
     perturbation for every feedback. Raises ValueError on a bad n, feedback or scenario."""
@@ -403,7 +403,7 @@ def _execute(pending, *, backend, workers, scheduler, on_record):
             cluster.close()
 
 
-def run_trials(scenario_name: str, *, n: int, feedbacks=FEEDBACK, seed: int = 0,
+def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed: int = 0,
                overrides=None, backend: str = "local", workers: int | None = None,
                scheduler: str | None = None, json_path=None, progress: bool = True) -> dict:
     """Runs n trials per feedback signal of `scenario_name` (see the module docstring) and

@@ -5,6 +5,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
 
 from geodex_drake.experiment import RunExperiment
 from geodex_drake.models.taxels import FINGERS
@@ -137,3 +138,31 @@ def test_hand_gains_override_the_models_joint_pd():
     (model_d, same_arm) = gains({"hand_gains": {"p": 50.0, "d": None}})  # None: the model's
     assert set(hand) == {(7.0, 0.2)} and set(model_d) == {(50.0, 0.1)}
     assert same_arm == arm and (5000.0, 200.0) in arm
+
+
+def _hand_command_motion(feedback):
+    """How far the admittance controller moved the hand's commanded positions in 0.5 s of
+    the sphere pinch [rad]."""
+    scenario = LoadScenario(scenario_name="sphere_pinch",
+                            overrides={"duration": 0.5, "feedback": feedback})
+    station = MakeStation(scenario)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    controller = station.GetSubsystemByName("admittance_controller")
+    q0 = controller.desired_positions(controller.GetMyContextFromRoot(context))
+    simulator.AdvanceTo(0.5)
+    q = controller.desired_positions(controller.GetMyContextFromRoot(context))
+    return np.max(np.abs(q - q0))
+
+
+def test_feedback_none_holds_the_grasp_positions_and_reports_no_fed_back_error():
+    """The control condition: no force error reaches the controller, no finger closes, so
+    the commanded hand positions stay where the grasp put them; the estimated feedback
+    moves them (the negative control). Its run has no fed-back force error."""
+    assert _hand_command_motion("none") == 0.0
+    assert _hand_command_motion("estimated") > 1e-3
+    result = RunExperiment(LoadScenario(scenario_name="sphere_pinch",
+                                        overrides={"duration": 2.0, "feedback": "none"}),
+                           progress=False)
+    assert result.observed is None and result.metrics["force_error_N"] is None
+    assert result.metrics["force_error_true_N"] > 0  # the true forces are still judged

@@ -8,7 +8,7 @@ import sys
 from geodex_drake.commands.options import (check_output_file, check_output_folder,
                                            integer_at_least, positive_float, seed)
 from geodex_drake.scenario import OverridesFromAssignments
-from geodex_drake.systems.common import FEEDBACK
+from geodex_drake.systems.common import COMPARED_FEEDBACK, FEEDBACK
 from geodex_drake.trials import BACKENDS, format_summary, run_trials
 
 
@@ -16,8 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
     parser.add_argument("--n", type=integer_at_least(1), required=True,
                         help="trials per feedback signal")
-    parser.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(FEEDBACK),
-                        help="the feedback signals compared (default: both)")
+    parser.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(COMPARED_FEEDBACK),
+                        help="the feedback signals compared (default: estimated raw)")
     parser.add_argument("--workers", type=integer_at_least(1),
                         help="parallel processes (default: the number of cores); 1 runs the "
                              "trials in this process")

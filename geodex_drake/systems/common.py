@@ -18,9 +18,12 @@ from pydrake.math import RigidTransform
 from geodex_drake.geometry import ContactSet
 from geodex_drake.models.taxels import FINGERS, check_fingers  # noqa: F401 (the systems use it)
 
-# The force fed back to the admittance controller: the estimator's output or the raw
-# readings along the measured normals (a ForceEstimator with method "raw").
-FEEDBACK = ("estimated", "raw")
+# The force fed back to the admittance controller: the estimator's output, the raw
+# readings along the measured normals (a ForceEstimator with method "raw"), or none (the
+# control condition: force feedback off, the fingers hold their grasp positions and follow
+# their references). COMPARED_FEEDBACK: the two a trial compares by default.
+FEEDBACK = ("estimated", "raw", "none")
+COMPARED_FEEDBACK = ("estimated", "raw")
 
 
 class Status(enum.IntEnum):
