@@ -107,10 +107,8 @@ def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
     "cylinder" (radius, length; along z), "capsule" (radius, length of its axis segment;
     along z), "half_space" (no size: the half space z <= 0)."""
     p = np.atleast_2d(np.asarray(p_GQ, dtype=float))
-    if not with_normals and shape == "box":
-        q = np.abs(p) - 0.5 * np.asarray(size, dtype=float)
-        return (np.sqrt((np.maximum(q, 0.0) ** 2).sum(axis=1))
-                + np.minimum(q.max(axis=1), 0.0)), None
+    if shape == "box":
+        return _box(p, 0.5 * np.asarray(size, dtype=float), with_normals)
     if shape == "sphere":
         return _radial(p, size[0])
     if shape == "capsule":
@@ -119,8 +117,6 @@ def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
         return _radial(p - closest, size[0])
     if shape == "half_space":
         return p[:, 2].copy(), np.tile([0.0, 0.0, 1.0], (len(p), 1))
-    if shape == "box":
-        return _box(p, 0.5 * np.asarray(size, dtype=float))
     if shape == "cylinder":
         return _cylinder(p, float(size[0]), 0.5 * float(size[1]))
     raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
@@ -133,17 +129,20 @@ def _radial(offset, radius):
     return length - radius, normal
 
 
-def _box(p, half):
+def _box(p, half, with_normals=True):
     q = np.abs(p) - half
     outside = np.maximum(q, 0.0)
     out_length = np.sqrt((outside**2).sum(axis=1))
+    distance = out_length + np.minimum(q.max(axis=1), 0.0)
+    if not with_normals:  # the hot path: most points only need the distance
+        return distance, None
     sign = np.where(p < 0, -1.0, 1.0)
     # outside: along the offset from the box; inside: the nearest face's normal
     face = q == q.max(axis=1, keepdims=True)
     face &= np.cumsum(face, axis=1) == 1  # one face where two are equally near
     normal = sign * np.where((out_length > 0)[:, None],
                              outside / np.where(out_length > 0, out_length, 1.0)[:, None], face)
-    return out_length + np.minimum(q.max(axis=1), 0.0), normal
+    return distance, normal
 
 
 def _cylinder(p, radius, half_length):
