@@ -119,12 +119,16 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                 else feedback_system.get_estimated_forces_output_port())  # none: no error
     _connect_finger_part(builder, observed, controller.get_observed_forces_input_port(),
                          num_extrinsic)
-    builder.Connect(feedback_system.get_observable_output_port(),
+    # "normal": the sensed normals' projector, whichever force is fed back.
+    projector_system = raw_system if admittance.error == "normal" else feedback_system
+    builder.Connect(projector_system.get_observable_output_port(),
                     controller.get_observable_input_port())
     builder.Connect(sensor.get_in_contact_output_port(), controller.get_in_contact_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_plant_state_input_port())
     builder.Connect(controller.get_hand_desired_state_output_port(),
                     plant.get_desired_state_input_port(hand))
+    builder.Connect(controller.get_hand_actuation_output_port(),
+                    plant.get_actuation_input_port(hand))
     return GeodexSystems(tactile_sensor=sensor, object_pose=pose,
                          force_estimator=estimator_system, raw_forces=raw_system,
                          force_planner=planner_system, admittance_controller=controller)

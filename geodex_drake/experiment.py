@@ -184,8 +184,11 @@ def _rotation_deg(R_a, R_b) -> float:
 
 def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     """The run's figures (None where there is nothing to judge them by):
-    force_error_N / force_error_true_N: the mean of |f_des - f_obs| (the fed-back signal)
-        and of |f_des - f_true| [N] over the touching pairs (sample, finger): the samples
+    force_error_N / force_error_true_N: the mean of |f_des - f_obs| (the fed-back signal;
+        with admittance.error "normal", of its component along the sensed normal, the
+        error the controller acts on, so that the estimate and the normal-only raw
+        readings are compared alike) and of |f_des - f_true| [N] over the touching pairs
+        (sample, finger): the samples
         from metrics.convergence_time to lift_end and the grasp's fingers, where that
         finger touches the object (a nonzero true contact force) and its fingertip reads a
         force (in_contact). A finger that does not touch has no error to measure (the
@@ -208,8 +211,15 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     touching = (late[:, None] & result.in_contact[:, fingers]
                 & (np.linalg.norm(result.true[:, fingers], axis=2) > 0))  # (K, grasp fingers)
 
-    def error(observed):
-        e = np.linalg.norm(result.desired[:, fingers] - observed[:, fingers], axis=2)
+    def error(observed, along_normals=False):
+        difference = result.desired[:, fingers] - observed[:, fingers]
+        if along_normals:  # the sensed normal: the raw force's direction
+            raw = result.raw[:, fingers]
+            length = np.linalg.norm(raw, axis=2, keepdims=True)
+            normals = np.divide(raw, length, out=np.zeros_like(raw), where=length > 0)
+            e = np.abs(np.sum(difference * normals, axis=2))
+        else:
+            e = np.linalg.norm(difference, axis=2)
         return float(np.mean(e[touching])) if touching.any() else None
 
     window = (t >= spec.hold_start) & (t <= spec.lift_end)
@@ -225,7 +235,9 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
                                        and lift >= spec.min_lift_fraction * spec.lift_height)
     still = (displacement is not None and displacement <= spec.max_displacement
              and (spec.max_rotation is None or rotation <= spec.max_rotation))
-    metrics = {"force_error_N": None if result.observed is None else error(result.observed),
+    fed_back = (None if result.observed is None
+                else error(result.observed, along_normals=scenario.admittance.error == "normal"))
+    metrics = {"force_error_N": fed_back,
                "force_error_true_N": error(result.true),
                "object_rotation_deg": rotation, "object_displacement_m": displacement,
                "lift_m": lift, "success": bool(still and lifted)}

@@ -28,7 +28,7 @@ from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
-from geodex_drake.systems.tactile_sensor import TactileSensorParams
+from geodex_drake.systems.tactile_sensor import SENSOR_PRESETS, TactileSensorParams
 
 SCENARIO_FILE = "geodex.scenarios.yaml"
 # The Scenario fields whose systems drive the grasp's fingers (their `fingers` is derived).
@@ -243,6 +243,9 @@ class Scenario:
     arm_motion: ArmMotion = dc.field(default_factory=ArmMotion)
     metrics: MetricsSpec = dc.field(default_factory=MetricsSpec)
     object_params: ObjectParams = dc.field(default_factory=ObjectParams)
+    # A named error level of the sensor (SENSOR_PRESETS): LoadScenario sets its fields
+    # over `tactile`, except those that the scenario's tactile section or an override sets.
+    sensor: str = "hardware"
     tactile: TactileSensorParams = dc.field(default_factory=TactileSensorParams)
     # The fingers of these three are unset ([]): the station gives them grasp.fingers.
     estimator: ForceEstimatorParams = dc.field(
@@ -261,6 +264,9 @@ class Scenario:
         system's own check. Changes nothing."""
         if self.feedback not in FEEDBACK:
             raise ValueError(f"feedback must be one of {FEEDBACK}, got {self.feedback!r}")
+        if self.sensor not in SENSOR_PRESETS:
+            raise ValueError(f"sensor must be one of {tuple(SENSOR_PRESETS)}, got "
+                             f"{self.sensor!r}")
         _check_number("duration", self.duration, above=True)
         check_seed(self.random_seed)
         _check_number("plant_config.time_step", self.plant_config.time_step)
@@ -350,6 +356,15 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
             raise ValueError(f"scenario {scenario_name!r}: cannot set {key} = {value!r}: "
                              f"{error}") from None
     scenario.name = scenario_name
+    if scenario.sensor not in SENSOR_PRESETS:  # (checked in full below)
+        raise ValueError(f"scenario {scenario_name!r}: sensor must be one of "
+                         f"{tuple(SENSOR_PRESETS)}, got {scenario.sensor!r}")
+    # The preset, below what the scenario's tactile section and the overrides set.
+    given = set(yaml.safe_load(path.read_text())[scenario_name].get("tactile") or {})
+    given |= set(overrides.get("tactile") or {})
+    preset = {key: value for key, value in SENSOR_PRESETS[scenario.sensor].items()
+              if key not in given}
+    scenario.tactile = dc.replace(scenario.tactile, **preset)
     try:
         scenario.check()
     except ValueError as error:

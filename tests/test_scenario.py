@@ -101,3 +101,28 @@ def test_bad_grasp_fingers_are_refused_naming_the_key(fingers):
     scenario.grasp.fingers = fingers
     with pytest.raises(ValueError, match="grasp.fingers"):
         scenario.check()
+
+
+def test_a_sensor_preset_sets_its_fields_below_the_scenarios_own(tmp_path):
+    hardware = LoadScenario(scenario_name="wrench_grasp")
+    assert hardware.sensor == "hardware" and hardware.tactile.finger_bias_range == [0.0, 0.0]
+    paper = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "paper"})
+    assert paper.tactile.finger_bias_range == [0.0, 0.5]
+    assert paper.tactile.enable_force_error and paper.tactile.enable_noise  # on top
+    ideal = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "ideal"})
+    assert not any((ideal.tactile.enable_threshold, ideal.tactile.enable_hysteresis,
+                    ideal.tactile.enable_force_error, ideal.tactile.enable_noise,
+                    ideal.tactile.enable_saturation))
+    # An override of a preset's field wins; so does the scenario file's tactile section.
+    noisy = LoadScenario(scenario_name="wrench_grasp", overrides={
+        "sensor": "ideal", "tactile": {"enable_noise": True}})
+    assert noisy.tactile.enable_noise and not noisy.tactile.enable_threshold
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(scenario_file().read_text().replace(
+        "  object: wrench\n", "  object: wrench\n  sensor: paper\n"
+        "  tactile: {finger_bias_range: [0.2, 0.3]}\n", 1))
+    mine = LoadScenario(scenario_name="wrench_grasp", filename=path)
+    assert mine.sensor == "paper" and mine.tactile.finger_bias_range == [0.2, 0.3]
+    with pytest.raises(ValueError, match=r"sensor must be one of \('ideal', 'hardware', "
+                                         r"'paper'\), got 'perfect'"):
+        LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "perfect"})

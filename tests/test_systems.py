@@ -507,7 +507,7 @@ def hand_plant():
 
 
 def test_one_admittance_update_is_K_inverse_J_transpose_e(hand_plant):
-    params = AdmittanceParams(stiffness=25.0, max_joint_speed=100.0, period=0.01)
+    params = AdmittanceParams(error="full", stiffness=25.0, max_joint_speed=100.0, period=0.01)
     controller = AdmittanceController(hand_plant, params=params)
     context = controller.CreateDefaultContext()
     plant_context = hand_plant.CreateDefaultContext()
@@ -540,7 +540,7 @@ def test_one_admittance_update_is_K_inverse_J_transpose_e(hand_plant):
 
 
 def test_admittance_rate_limit_and_joint_limits(hand_plant):
-    params = AdmittanceParams(stiffness=0.01, max_joint_speed=2.0, period=0.01)
+    params = AdmittanceParams(error="full", stiffness=0.01, max_joint_speed=2.0, period=0.01)
     controller = AdmittanceController(hand_plant, params=params)
     context = controller.CreateDefaultContext()
     x = hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext())
@@ -561,7 +561,7 @@ def test_admittance_rate_limit_and_joint_limits(hand_plant):
 
 
 def test_admittance_follows_a_hand_reference(hand_plant):
-    controller = AdmittanceController(hand_plant, params=AdmittanceParams(period=0.01))
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(error="full", period=0.01))
     context = controller.CreateDefaultContext()
     x = hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext())
     for port, value in ((controller.get_desired_forces_input_port(), np.zeros(12)),
@@ -579,7 +579,7 @@ def test_admittance_follows_a_hand_reference(hand_plant):
 
 
 def test_admittance_closes_a_finger_that_does_not_touch(hand_plant):
-    params = AdmittanceParams(closing_force=1.0, fingers=["index"])
+    params = AdmittanceParams(error="full", closing_force=1.0, fingers=["index"])
     controller = AdmittanceController(hand_plant, params=params)
     context = controller.CreateDefaultContext()
     x = hand_plant.GetPositionsAndVelocities(hand_plant.CreateDefaultContext())
@@ -593,7 +593,7 @@ def test_admittance_closes_a_finger_that_does_not_touch(hand_plant):
 
 
 def test_a_lone_touching_finger_holds_while_the_other_closes(hand_plant):
-    params = AdmittanceParams(closing_force=1.0, fingers=["thumb", "index"])
+    params = AdmittanceParams(error="full", closing_force=1.0, fingers=["thumb", "index"])
     controller = AdmittanceController(hand_plant, params=params)
     context = controller.CreateDefaultContext()
     desired = np.zeros(12)
@@ -614,7 +614,7 @@ def test_a_lone_touching_finger_holds_while_the_other_closes(hand_plant):
     (AdmittanceParams(stiffness=0.0), r"AdmittanceParams.stiffness must be finite and > 0, got 0"),
     (AdmittanceParams(max_joint_speed=-1.0), r"AdmittanceParams.max_joint_speed must be"),
     (AdmittanceParams(closing_force=-1.0), r"AdmittanceParams.closing_force must be >= 0"),
-    (AdmittanceParams(error="normal"), r"AdmittanceParams.error must be one of"),
+    (AdmittanceParams(error="normals"), r"AdmittanceParams.error must be one of"),
 ])
 def test_admittance_bad_parameters(hand_plant, params, pattern):
     with pytest.raises(ValueError, match=pattern):
@@ -662,6 +662,77 @@ def test_observable_error_acts_only_on_what_the_observed_force_shows(hand_plant)
     assert np.max(np.abs(steps["full"] - steps["observable"])) > 1e-4
 
 
+def _flexed_index(hand_plant):
+    """(the plant state with the index finger flexed, the index tip's Jacobian (3, 16)
+    with respect to the hand's velocities)."""
+    plant_context = hand_plant.CreateDefaultContext()
+    hand = hand_plant.GetModelInstanceByName("allegro_hand")
+    q = hand_plant.GetPositions(plant_context, hand)
+    q[1:4] = [0.4, 0.3, 0.2]
+    hand_plant.SetPositions(plant_context, hand, q)
+    J = hand_plant.CalcJacobianTranslationalVelocity(
+        plant_context, JacobianWrtVariable.kV, hand_plant.GetFrameByName("index_tip"),
+        np.zeros(3), hand_plant.world_frame(), hand_plant.world_frame())
+    J_hand = np.stack([hand_plant.GetVelocitiesFromArray(hand, row) for row in J])
+    return hand_plant.GetPositionsAndVelocities(plant_context), J_hand
+
+
+def test_feedforward_is_J_transpose_f_des_of_the_grasping_fingers(hand_plant):
+    """hand_actuation = sum over the touching fingers of J_i^T f_des,i [N*m], once two
+    fingers of the grasp touch; zero for a finger that does not touch, zero while only
+    one touches, and zero with feedforward off."""
+    x, J_index = _flexed_index(hand_plant)
+    desired = np.zeros(12)
+    desired[0:3] = [5.0, 5.0, 5.0]  # thumb: not in contact, so no torque
+    desired[3:6] = [1.0, 0.2, -0.3]  # index
+    desired[6:9] = [0.0, 0.0, 0.0]  # middle touches with no planned force
+
+    def actuation(feedforward, in_contact):
+        params = AdmittanceParams(feedforward=feedforward, closing_force=1.0)
+        controller = AdmittanceController(hand_plant, params=params)
+        context = controller.CreateDefaultContext()
+        controller.get_desired_forces_input_port().FixValue(context, desired)
+        controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+        controller.get_in_contact_input_port().FixValue(context, in_contact)
+        controller.get_plant_state_input_port().FixValue(context, x)
+        controller.get_observable_input_port().FixValue(context, np.eye(12).ravel())
+        update = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        np.testing.assert_array_equal(controller.get_hand_actuation_output_port().Eval(
+            context), 0.0)  # the state, before the update
+        return update.get_vector(1).value()
+
+    tau = actuation(True, [0, 1, 1, 0])
+    np.testing.assert_allclose(tau, J_index.T @ desired[3:6], atol=1e-12)
+    assert np.max(np.abs(tau)) > 0.01 and np.all(tau[4:] == 0.0)
+    np.testing.assert_array_equal(actuation(True, [0, 1, 0, 0]), 0.0)  # a lone finger
+    np.testing.assert_array_equal(actuation(False, [0, 1, 1, 0]), 0.0)
+
+
+def test_normal_error_is_the_observable_error_with_the_normals_projector(hand_plant):
+    """error "normal" is e = P (f_des - f_obs) with P the sensed normals' projector (the
+    station connects raw_forces.observable_W, whichever force is fed back): a tangential
+    error moves nothing, a normal one K^-1 J^T (n n^T e)."""
+    x, J = _flexed_index(hand_plant)
+    n = np.array([0.0, 0.6, 0.8])
+    P = np.zeros((12, 12))
+    P[3:6, 3:6] = np.outer(n, n)
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(
+        error="normal", stiffness=25.0))
+    context = controller.CreateDefaultContext()
+    desired = np.zeros(12)
+    desired[3:6] = [1.0, 0.2, -0.3]
+    controller.get_desired_forces_input_port().FixValue(context, desired)
+    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+    controller.get_plant_state_input_port().FixValue(context, x)
+    controller.get_observable_input_port().FixValue(context, P.ravel())
+    np.testing.assert_allclose(controller.joint_step(context),
+                               J.T @ (np.outer(n, n) @ desired[3:6]) / 25.0, atol=1e-12)
+    desired[3:6] = np.cross(n, [1.0, 0.0, 0.0])  # tangential
+    controller.get_desired_forces_input_port().FixValue(context, desired)
+    np.testing.assert_allclose(controller.joint_step(context), 0.0, atol=1e-15)
+
+
 def test_observable_error_needs_its_input(hand_plant):
     controller = AdmittanceController(hand_plant, params=AdmittanceParams(error="observable"))
     context = controller.CreateDefaultContext()
@@ -675,7 +746,7 @@ def test_observable_error_needs_its_input(hand_plant):
 
 
 def test_damped_least_squares_moves_the_fingertip_along_its_force_error(hand_plant):
-    params = AdmittanceParams(law="damped_least_squares", compliance=0.001, damping=1e-6,
+    params = AdmittanceParams(error="full", law="damped_least_squares", compliance=0.001, damping=1e-6,
                               max_joint_speed=100.0)
     controller = AdmittanceController(hand_plant, params=params)
     context = controller.CreateDefaultContext()
@@ -698,7 +769,7 @@ def test_damped_least_squares_moves_the_fingertip_along_its_force_error(hand_pla
     J_hand = np.stack([hand_plant.GetVelocitiesFromArray(hand, row) for row in J])
     np.testing.assert_allclose(J_hand @ step, 0.001 * desired[3:6], atol=1e-8)
     # The transpose law, by contrast, moves it across the error too.
-    transpose = AdmittanceController(hand_plant, params=AdmittanceParams(max_joint_speed=100.0))
+    transpose = AdmittanceController(hand_plant, params=AdmittanceParams(error="full", max_joint_speed=100.0))
     t_context = transpose.CreateDefaultContext()
     for port in ("plant_state", "desired_forces_W", "observed_forces_W", "in_contact"):
         transpose.GetInputPort(port).FixValue(t_context, controller.GetInputPort(port).Eval(context))

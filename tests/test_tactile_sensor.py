@@ -265,6 +265,64 @@ def test_threshold_hysteresis_and_saturation_are_visible(hydroelastic):
     assert (f > 0.5).any()
 
 
+@pytest.mark.parametrize("magnitude_draw, sign_draw, expected_bias", [
+    (1.0, 0.9, 0.5), (0.5, 0.1, -0.25), (0.0, 0.9, 0.0)])
+def test_a_fingertip_bias_moves_its_reading_by_the_drawn_amount(
+        hydroelastic, magnitude_draw, sign_draw, expected_bias):
+    """finger_bias_range [0, 0.5]: the index's readings are scaled so that their sum moves
+    by the drawn bias (magnitude 0.5 u, sign by the second draw), its centre of pressure
+    and normal unchanged; the unloaded fingertips read nothing still."""
+    ideal, ideal_context = hydroelastic.sensor(TactileSensorParams.ideal())
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(
+        finger_bias_range=[0.0, 0.5]))
+    draws = np.zeros((2, K))
+    draws[:, INDEX] = [magnitude_draw, sign_draw]
+    sensor.get_finger_bias_draws_input_port().FixValue(context, draws.ravel())
+    _step(ideal, ideal_context)
+    _step(sensor, context)
+    truth, read = _read(ideal, ideal_context), _read(sensor, context)
+    assert truth["finger_forces"][INDEX] > 1.0
+    np.testing.assert_allclose(read["finger_forces"][INDEX],
+                               truth["finger_forces"][INDEX] + expected_bias, rtol=1e-12)
+    np.testing.assert_array_equal(np.delete(read["finger_forces"], INDEX), 0.0)
+    for port in ("contact_points_W", "contact_normals_W", "in_contact"):
+        np.testing.assert_allclose(read[port], truth[port], atol=1e-12)
+    # A later draw is not used: the bias is latched at the first update.
+    sensor.get_finger_bias_draws_input_port().FixValue(context, np.zeros(2 * K))
+    _step(sensor, context)
+    np.testing.assert_allclose(_read(sensor, context)["finger_forces"][INDEX],
+                               truth["finger_forces"][INDEX] + expected_bias, rtol=1e-12)
+
+
+def test_a_fingertip_noise_is_drawn_every_update_and_never_reads_below_zero(hydroelastic):
+    ideal, ideal_context = hydroelastic.sensor(TactileSensorParams.ideal())
+    _step(ideal, ideal_context)
+    truth = ideal.get_finger_forces_output_port().Eval(ideal_context)[INDEX]
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(finger_noise_std=0.5))
+    port = sensor.get_finger_noise_draws_input_port()
+    for z, expected in ((1.0, truth + 0.5), (-2.0, truth - 1.0), (-1e3, 0.0)):
+        draws = np.zeros(K)
+        draws[INDEX] = z
+        port.FixValue(context, draws)
+        _step(sensor, context)
+        assert sensor.get_finger_forces_output_port().Eval(context)[INDEX] == pytest.approx(
+            expected, rel=1e-12, abs=1e-12)
+
+
+def test_the_fingertip_errors_random_inputs_are_connected_only_when_used():
+    for params, names in ((TactileSensorParams(), set()),
+                          (TactileSensorParams(finger_bias_range=[0.1, 0.5],
+                                               finger_noise_std=0.2),
+                           {"tactile_sensor_finger_bias_draws",
+                            "tactile_sensor_finger_noise_draws"})):
+        builder, plant, *_ = _hand_on_a_slide()
+        sensor = builder.AddSystem(TactileSensorModel(plant, params=params))
+        AddTactileRandomSources(builder, sensor)
+        added = {system.get_name() for system in builder.GetSystems()}
+        assert added & {"tactile_sensor_finger_bias_draws",
+                        "tactile_sensor_finger_noise_draws"} == names
+
+
 def test_after_a_release_the_phantom_is_no_contact_and_is_gone_after_T(hydroelastic):
     """Default parameters (T = 1 s), random draws: released from the press, the index reads
     its hysteresis offsets, decaying; in_contact is 1 exactly where a taxel reads at least its
@@ -387,6 +445,8 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
               "body_poses": sensor.get_body_poses_input_port(),
               "taxel_parameter_draws": sensor.get_taxel_parameter_draws_input_port(),
               "noise_draws": sensor.get_noise_draws_input_port(),
+              "finger_bias_draws": sensor.get_finger_bias_draws_input_port(),
+              "finger_noise_draws": sensor.get_finger_noise_draws_input_port(),
               "geometry_query": sensor.get_geometry_query_input_port()}
     outputs = {"taxel_forces": (sensor.get_taxel_forces_output_port(), K * N),
                "finger_forces": (sensor.get_finger_forces_output_port(), K),
@@ -402,6 +462,7 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
         assert sensor.GetInputPort(name).get_index() == port.get_index()
     assert inputs["taxel_parameter_draws"].size() == NUM_DRAWS_PER_TAXEL * K * N
     assert inputs["noise_draws"].size() == K * N
+    assert (inputs["finger_bias_draws"].size(), inputs["finger_noise_draws"].size()) == (2 * K, K)
     for name, (port, size) in outputs.items():
         assert sensor.GetOutputPort(name).get_index() == port.get_index()
         assert port.size() == size
@@ -446,7 +507,8 @@ def test_params_fill_from_yaml_and_ideal_switches_everything_off():
     ("period", -0.01), ("period", 0.0), ("saturation", float("nan")),
     ("hysteresis_decay_time", 0.0), ("point_contact_radius", -1.0),
     ("activation_threshold_range", [0.5, 0.1]), ("noise_std_range", [-0.01, 0.03]),
-    ("force_error_range", [0.1]), ("hysteresis_range", "0.1"), ("enable_noise", 1)])
+    ("force_error_range", [0.1]), ("hysteresis_range", "0.1"), ("enable_noise", 1),
+    ("finger_bias_range", [0.5, 0.0]), ("finger_noise_std", -0.1)])
 def test_bad_params_raise_naming_the_field(hydroelastic, field, value):
     params = dc.replace(TactileSensorParams(), **{field: value})
     with pytest.raises(ValueError, match=field) as error:

@@ -13,10 +13,12 @@ from geodex_drake.sensing import (
     TaxelErrorParameters,
     TaxelLoad,
     apply_error_model,
+    finger_biases,
     integrate_faces_on_taxels,
     load_mismatch,
     map_taxel_parameter_draws,
     nearest_taxels,
+    offset_finger_readings,
     point_contact_weights,
     saturated_taxels,
     spread_point_force_on_taxels,
@@ -381,3 +383,24 @@ def test_parameter_draws_map_onto_the_paper_ranges():
         map_taxel_parameter_draws(np.zeros((3, 2)), threshold_range=[0, 1],
                                   hysteresis_range=[0, 1], force_error_range=[0, 1],
                                   noise_std_range=[0, 1])
+
+
+def test_finger_biases_map_magnitude_and_sign_draws():
+    draws = np.array([[0.0, 1.0, 0.5, 0.2], [0.9, 0.1, 0.4, 0.5]])
+    np.testing.assert_allclose(finger_biases(draws, [0.1, 0.5]), [0.1, -0.5, -0.3, 0.18])
+
+
+@given(st.lists(st.floats(0.0, 5.0), min_size=4, max_size=4),
+       st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=2))
+def test_finger_offsets_move_each_loaded_sum_and_never_read_below_zero(loads, offsets):
+    """Two fingertips of two taxels: a loaded one's sum moves by its offset (0 at least,
+    its taxels in proportion); an unloaded one (a phantom) is kept; saturation clips."""
+    y = np.reshape(loads, (2, 2))
+    loaded = np.array([True, False])
+    out = offset_finger_readings(y, offsets, loaded)
+    if y[0].sum() > 0:
+        assert out[0].sum() == pytest.approx(max(0.0, y[0].sum() + offsets[0]), abs=1e-9)
+        np.testing.assert_allclose(out[0] * y[0].sum(), y[0] * out[0].sum(), atol=1e-9)
+    np.testing.assert_array_equal(out[1], y[1])
+    assert np.all(out >= 0)
+    assert np.all(offset_finger_readings(y, offsets, loaded, saturation_level=1.0) <= 1.0)

@@ -4,8 +4,9 @@ the recording, the plot and the metrics on request."""
 import json
 from pathlib import Path
 
-from geodex_drake.commands.options import (add_meshcat_host_argument, check_output_file,
-                                           positive_float, seed, start_meshcat)
+from geodex_drake.commands.options import (add_meshcat_host_argument, add_sensor_argument,
+                                           check_output_file, positive_float, seed,
+                                           start_meshcat)
 from geodex_drake.experiment import FormatSummary, RunExperiment
 from geodex_drake.scenario import LoadScenario, OverridesFromAssignments
 from geodex_drake.systems.common import FEEDBACK
@@ -21,6 +22,7 @@ def add_arguments(parser) -> None:
                                                   "[0, 2**32)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field, e.g. planner.min_force=1.0")
+    add_sensor_argument(parser)
     parser.add_argument("--meshcat", action="store_true",
                         help="show the run in Meshcat (a local page; the address is printed)")
     add_meshcat_host_argument(parser)
@@ -44,6 +46,8 @@ def run(args) -> int:
     overrides = OverridesFromAssignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
+    if args.sensor is not None:
+        overrides["sensor"] = args.sensor
     if args.seed is not None:
         overrides["random_seed"] = args.seed
     feedbacks = args.feedback or [None]

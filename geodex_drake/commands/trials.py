@@ -5,8 +5,9 @@ streams the records to --json, resuming from it. See geodex_drake.trials."""
 
 import sys
 
-from geodex_drake.commands.options import (check_output_file, check_output_folder,
-                                           integer_at_least, positive_float, seed)
+from geodex_drake.commands.options import (add_sensor_argument, check_output_file,
+                                           check_output_folder, integer_at_least,
+                                           positive_float, seed)
 from geodex_drake.scenario import OverridesFromAssignments
 from geodex_drake.systems.common import COMPARED_FEEDBACK, FEEDBACK
 from geodex_drake.trials import BACKENDS, format_summary, run_trials
@@ -36,6 +37,7 @@ def add_arguments(parser) -> None:
                         help="simulated time per trial [s]")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field, e.g. planner.min_force=1.0")
+    add_sensor_argument(parser)
     parser.add_argument("--report", metavar="DIR",
                         help="write the tables (Markdown, CSV) and figures (PNG) here: Table "
                              "III of every trials run reported into DIR, force traces, pivot "
@@ -47,6 +49,8 @@ def run(args) -> int:
     overrides = OverridesFromAssignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
+    if args.sensor is not None:
+        overrides["sensor"] = args.sensor
     if args.json:
         check_output_file(args.json, "--json")
     if args.report:

@@ -7,7 +7,9 @@ from geodex_drake.sensing.error_model import (
     ErrorModelSettings,
     TaxelErrorParameters,
     apply_error_model,
+    finger_biases,
     map_taxel_parameter_draws,
+    offset_finger_readings,
     saturated_taxels,
     touching_taxels,
 )
@@ -27,6 +29,8 @@ __all__ = [
     "TaxelErrorParameters",
     "TaxelLoad",
     "apply_error_model",
+    "finger_biases",
+    "offset_finger_readings",
     "integrate_faces_on_taxels",
     "load_mismatch",
     "nearest_taxels",

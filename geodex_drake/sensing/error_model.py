@@ -148,3 +148,30 @@ def saturated_taxels(readings, settings: ErrorModelSettings) -> np.ndarray:
     if settings.saturation:
         return y >= settings.saturation_level
     return np.zeros(y.shape, dtype=bool)
+
+
+def finger_biases(draws, bias_range) -> np.ndarray:
+    """Each fingertip's signed reading bias [N] from uniform draws (2, k): row 0 the
+    magnitude, low + u (high - low) of bias_range [low, high] [N]; row 1 the sign (-1
+    below 0.5, else +1)."""
+    u = np.clip(np.asarray(draws, dtype=float), 0.0, 1.0)
+    low, high = bias_range
+    return np.where(u[1] < 0.5, -1.0, 1.0) * (low + u[0] * (high - low))
+
+
+def offset_finger_readings(readings, offsets, loaded, saturation_level=None) -> np.ndarray:
+    """A per-fingertip error on top of the taxels' own (the paper's simulated "tactile
+    sensing noise" of 0.5 N, section IV-B): each loaded fingertip's readings (k, N) [N]
+    are scaled so that their sum moves by offsets (k,) [N], never below 0 (a bias of
+    -1 N on a 0.5 N load reads 0); a taxel stays at most saturation_level [N] if given.
+    Fingertips not loaded (k,) bool are left as they are (their hysteresis phantoms get
+    no bias)."""
+    y = np.asarray(readings, dtype=float)
+    total = y.sum(axis=1)
+    target = np.maximum(total + np.asarray(offsets, dtype=float), 0.0)
+    scale = np.where(np.asarray(loaded) & (total > 0), target / np.where(total > 0, total, 1.0),
+                     1.0)
+    y = y * scale[:, None]
+    if saturation_level is not None:
+        y = np.minimum(y, saturation_level)
+    return y

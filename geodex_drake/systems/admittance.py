@@ -12,7 +12,7 @@ from geodex_drake.systems.common import check_fingers, check_positive
 
 
 LAWS = ("jacobian_transpose", "damped_least_squares")
-ERRORS = ("full", "observable")
+ERRORS = ("full", "observable", "normal")
 
 
 @dc.dataclass
@@ -41,7 +41,8 @@ class AdmittanceParams:
     law: str = "jacobian_transpose"
     compliance: float = 0.0005
     damping: float = 0.01
-    error: str = "full"
+    error: str = "normal"
+    feedforward: bool = True
 
     def check(self) -> None:
         """Raises ValueError naming a field whose value the controller cannot use. (The
@@ -138,8 +139,10 @@ class AdmittanceController(LeafSystem):
         self._n_hand = n_hand
         # The state is the desired state [q_d; v_d] (v_d = 0 without a reference).
         self._desired_state = self.DeclareDiscreteState(np.r_[default_q, np.zeros(n_hand)])
+        self._actuation_state = self.DeclareDiscreteState(n_hand)
         self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
         self._output = self.DeclareStateOutputPort("hand_desired_state", self._desired_state)
+        self._actuation = self.DeclareStateOutputPort("hand_actuation", self._actuation_state)
 
     # Port getters.
     def get_desired_forces_input_port(self): return self._desired_forces
@@ -149,6 +152,7 @@ class AdmittanceController(LeafSystem):
     def get_hand_reference_state_input_port(self): return self._reference
     def get_observable_input_port(self): return self._observable
     def get_hand_desired_state_output_port(self): return self._output
+    def get_hand_actuation_output_port(self): return self._actuation
 
     def SetDesiredPositions(self, context, q_d) -> None:
         """Sets the state q_d (the hand's joint positions in actuator order) [rad]."""
@@ -165,11 +169,16 @@ class AdmittanceController(LeafSystem):
     def joint_step(self, context) -> np.ndarray:
         """The joint step of the control law (K^-1 J^T e by default) for the inputs now,
         before rate limiting and clamping [rad]."""
+        return self._control(context)[0]
+
+    def _control(self, context):
+        """(the joint step [rad], the feed-forward torques J^T f_des [N*m]) for the inputs
+        now, in actuator order."""
         x = self._plant_state.Eval(context)
         self._plant.SetPositionsAndVelocities(self._scratch_plant_context, x)
         error = np.reshape(self._desired_forces.Eval(context), (-1, 3)) \
             - np.reshape(self._observed_forces.Eval(context), (-1, 3))
-        if self._params.error == "observable":
+        if self._params.error != "full":
             if not self._observable.HasValue(context):
                 raise RuntimeError("AdmittanceController: error 'observable' needs the "
                                    "observable_W input (ForceEstimator.observable_W)")
@@ -179,6 +188,8 @@ class AdmittanceController(LeafSystem):
         touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))
+        tau = np.zeros(len(self._v_indices))
+        desired = np.reshape(self._desired_forces.Eval(context), (-1, 3))
         # Force control starts when two fingers of the grasp touch; until then a lone
         # touching finger holds (pushing alone, it would shove the object away).
         grasping = np.count_nonzero(touching[self._finger_indices]) >= 2
@@ -187,16 +198,19 @@ class AdmittanceController(LeafSystem):
                 if not grasping:
                     continue
                 e = error[finger]
+                feed = desired[finger]
             elif self._params.closing_force > 0:
                 R_WF = frame.CalcRotationMatrixInWorld(self._scratch_plant_context)
                 e = self._params.closing_force * R_WF.col(0)
+                feed = np.zeros(3)
             else:
                 continue
             J = self._plant.CalcJacobianTranslationalVelocity(
                 self._scratch_plant_context, JacobianWrtVariable.kV, frame, np.zeros(3),
                 world, world)[:, self._v_indices]
             step += self._finger_step(J, e)
-        return step
+            tau += J.T @ feed
+        return step, tau
 
     def _finger_step(self, J, e) -> np.ndarray:
         """One finger's joint step for force error e [N] with its Jacobian J (3 x n_hand)."""
@@ -208,10 +222,13 @@ class AdmittanceController(LeafSystem):
 
     def _update(self, context, discrete_state):
         step_limit = self._params.max_joint_speed * self._params.period
-        dq = np.clip(self.joint_step(context), -step_limit, step_limit)
+        step, tau = self._control(context)
+        dq = np.clip(step, -step_limit, step_limit)
         v_d = np.zeros(self._n_hand)
         if self._reference.HasValue(context):
             v_d = np.asarray(self._reference.Eval(context))[self._n_hand:]
             dq = dq + v_d * self._params.period
         q_d = np.clip(self.desired_positions(context) + dq, self._lower, self._upper)
         discrete_state.get_mutable_vector(self._desired_state).SetFromVector(np.r_[q_d, v_d])
+        discrete_state.get_mutable_vector(self._actuation_state).SetFromVector(
+            tau if self._params.feedforward else np.zeros_like(tau))

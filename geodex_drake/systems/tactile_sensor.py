@@ -25,6 +25,8 @@ from geodex_drake.sensing.error_model import (
     ErrorModelSettings,
     TaxelErrorParameters,
     apply_error_model,
+    finger_biases,
+    offset_finger_readings,
     map_taxel_parameter_draws,
     saturated_taxels,
     touching_taxels,
@@ -59,6 +61,13 @@ class TactileSensorParams:
     noise_std_range: standard deviation of a reading's gaussian noise [N].
     enable_threshold, enable_hysteresis, enable_force_error, enable_noise, enable_saturation:
         switch each effect on or off.
+    finger_bias_range: a per-fingertip bias on top of the taxels' errors [N]: each
+        fingertip's loaded readings are scaled so that their sum moves by a bias drawn
+        once per fingertip (magnitude uniform in [low, high], sign +-1 evenly), never
+        below 0. The paper's simulation level (SENSOR_PRESETS["paper"], README "Sensor
+        presets"); [0, 0] is off.
+    finger_noise_std: white gaussian noise on each loaded fingertip's sum, per sample,
+        applied the same way [N]; 0 is off.
     point_contact_radius: without the geometry_query input (or for a shape the skin
         model does not know), a point contact is spread over the taxels within it [m].
     skin_sample_spacing: with the geometry_query input, a point contact's taxel loads come
@@ -85,6 +94,8 @@ class TactileSensorParams:
     enable_force_error: bool = True
     enable_noise: bool = True
     enable_saturation: bool = True
+    finger_bias_range: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
+    finger_noise_std: float = 0.0
     point_contact_radius: float = 0.008
     skin_sample_spacing: float = 7.5e-4
     scale_to_solver_force: bool = True
@@ -108,7 +119,7 @@ class TactileSensorParams:
                 raise ValueError(f"TactileSensorParams.{name} must be a positive finite number "
                                  f"[{_UNITS[name]}], got {value!r}")
         for name in ("activation_threshold_range", "hysteresis_range", "force_error_range",
-                     "noise_std_range"):
+                     "noise_std_range", "finger_bias_range"):
             value = getattr(self, name)
             ok = (isinstance(value, (list, tuple)) and len(value) == 2
                   and all(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -117,6 +128,11 @@ class TactileSensorParams:
             if not ok:
                 raise ValueError(f"TactileSensorParams.{name} must be [low, high] with "
                                  f"0 <= low <= high [N], got {value!r}")
+        value = self.finger_noise_std
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or not math.isfinite(value) or value < 0):
+            raise ValueError(f"TactileSensorParams.finger_noise_std must be a finite number "
+                             f">= 0 [N], got {value!r}")
         for name in ("enable_threshold", "enable_hysteresis", "enable_force_error",
                      "enable_noise", "enable_saturation", "scale_to_solver_force",
                      "project_onto_taxel_normals"):
@@ -129,6 +145,25 @@ class TactileSensorParams:
     def uses_parameter_draws(self) -> bool:
         return (self.enable_threshold or self.enable_hysteresis or self.enable_force_error
                 or self.enable_noise)
+
+    @property
+    def uses_finger_bias(self) -> bool:
+        return self.finger_bias_range[1] > 0
+
+
+# Named sensor error levels (Scenario.sensor, `--sensor`): fields of TactileSensorParams
+# set over the scenario's (a field the scenario's own tactile section sets is kept).
+SENSOR_PRESETS = {
+    # No errors: the readings are the ideal taxel forces.
+    "ideal": dict(enable_threshold=False, enable_hysteresis=False, enable_force_error=False,
+                  enable_noise=False, enable_saturation=False),
+    # The hardware characterisation of section IV-A (the defaults).
+    "hardware": {},
+    # The paper's simulation (IV-B: "a tactile sensing noise variance of 0.5 N") on top:
+    # a constant per-fingertip bias of up to 0.5 N (README "Sensor presets": white noise
+    # of that size is averaged away by the loop; a bias is what breaks equilibrium).
+    "paper": dict(finger_bias_range=[0.0, 0.5]),
+}
 
 
 _UNITS = {"period": "s", "saturation": "N", "hysteresis_decay_time": "s",
@@ -146,6 +181,8 @@ class TactileSensorModel(LeafSystem):
         - body_poses
         - taxel_parameter_draws
         - noise_draws
+        - finger_bias_draws (optional)
+        - finger_noise_draws (optional)
         - geometry_query (optional)
         output_ports:
         - taxel_forces
@@ -171,6 +208,10 @@ class TactileSensorModel(LeafSystem):
         off.
       noise_draws: k N standard normal draws (random input, kGaussian), one per taxel per
         update. Needed only when noise is on.
+      finger_bias_draws: 2 k uniform draws (kUniform), rows [magnitude, sign] of the
+        per-fingertip bias, latched at the first update; needed with finger_bias_range.
+      finger_noise_draws: k standard normal draws (kGaussian) per update; needed with
+        finger_noise_std > 0.
       AddTactileRandomSources(builder, sensor) connects both to RandomSource systems, so that
       diagram.SetRandomContext(context, RandomGenerator(seed)) seeds a run.
       geometry_query: optional abstract QueryObject (scene_graph.get_query_output_port()):
@@ -293,6 +334,10 @@ class TactileSensorModel(LeafSystem):
             random_type=RandomDistribution.kUniform)
         self._noise_draws_input = self.DeclareVectorInputPort(
             "noise_draws", kf * n, random_type=RandomDistribution.kGaussian)
+        self._finger_bias_draws_input = self.DeclareVectorInputPort(
+            "finger_bias_draws", 2 * kf, random_type=RandomDistribution.kUniform)
+        self._finger_noise_draws_input = self.DeclareVectorInputPort(
+            "finger_noise_draws", kf, random_type=RandomDistribution.kGaussian)
         self._geometry_query_input = self.DeclareAbstractInputPort(
             "geometry_query", AbstractValue.Make(QueryObject()))
         self._skin_samples = SkinSamples.of(layout, self._p.skin_sample_spacing)
@@ -310,6 +355,7 @@ class TactileSensorModel(LeafSystem):
         self._true_finger_force_state = self.DeclareDiscreteState(kf)
         self._residual_state = self.DeclareDiscreteState(kf * n)
         self._draws_state = self.DeclareDiscreteState(NUM_DRAWS_PER_TAXEL * kf * n)
+        self._finger_draws_state = self.DeclareDiscreteState(2 * kf)
         self._latched_state = self.DeclareDiscreteState(1)
 
         self._taxel_forces_output = self.DeclareStateOutputPort(
@@ -345,6 +391,12 @@ class TactileSensorModel(LeafSystem):
 
     def get_noise_draws_input_port(self) -> InputPort:
         return self._noise_draws_input
+
+    def get_finger_bias_draws_input_port(self) -> InputPort:
+        return self._finger_bias_draws_input
+
+    def get_finger_noise_draws_input_port(self) -> InputPort:
+        return self._finger_noise_draws_input
 
     def get_geometry_query_input_port(self) -> InputPort:
         return self._geometry_query_input
@@ -414,10 +466,16 @@ class TactileSensorModel(LeafSystem):
         # Error model.
         draws = context.get_discrete_state(self._draws_state).value()
         latched = context.get_discrete_state(self._latched_state).value()[0] > 0.5
-        if self._p.uses_parameter_draws and not latched:
-            draws = self._required_input(self._parameter_draws_input, context)
-            discrete_state.get_mutable_vector(self._draws_state).SetFromVector(
-                np.clip(draws, 0.0, 1.0))
+        finger_draws = context.get_discrete_state(self._finger_draws_state).value()
+        if (self._p.uses_parameter_draws or self._p.uses_finger_bias) and not latched:
+            if self._p.uses_parameter_draws:
+                draws = self._required_input(self._parameter_draws_input, context)
+                discrete_state.get_mutable_vector(self._draws_state).SetFromVector(
+                    np.clip(draws, 0.0, 1.0))
+            if self._p.uses_finger_bias:
+                finger_draws = self._required_input(self._finger_bias_draws_input, context)
+                discrete_state.get_mutable_vector(self._finger_draws_state).SetFromVector(
+                    np.clip(finger_draws, 0.0, 1.0))
             discrete_state.get_mutable_vector(self._latched_state).SetFromVector([1.0])
         if self._p.enable_noise:
             noise = self._required_input(self._noise_draws_input, context).reshape(kf, n)
@@ -429,6 +487,18 @@ class TactileSensorModel(LeafSystem):
         parameters = self._map_draws(draws)
         readings, residual = apply_error_model(
             ideal, mismatch, residual, parameters, noise, self._p.period, self._settings)
+        offsets = np.zeros(kf)
+        if self._p.uses_finger_bias:
+            offsets += finger_biases(np.reshape(finger_draws, (2, kf)),
+                                     self._p.finger_bias_range)
+        if self._p.finger_noise_std > 0:
+            offsets += self._p.finger_noise_std * self._required_input(
+                self._finger_noise_draws_input, context)
+        if offsets.any():
+            loaded = touching_taxels(readings, parameters, self._settings).any(axis=1)
+            readings = offset_finger_readings(
+                readings, offsets, loaded,
+                self._p.saturation if self._p.enable_saturation else None)
 
         finger_forces, p_WC, n_W = taxel_summary(readings, R_WF, p_WF, self._layout)
         in_contact = touching_taxels(readings, parameters, self._settings).any(axis=1)
@@ -587,8 +657,10 @@ def AddTactileRandomSources(builder, sensor: TactileSensorModel, *,
     uniform draws for the per-taxel parameters (latched by the sensor at its first update, so
     their own resampling, every ``parameter_sampling_interval`` [s], is never used) and
     gaussian noise draws resampled every sensor period. Seed a run with
-    ``diagram.SetRandomContext(context, RandomGenerator(seed))``. Returns the two sources
-    (parameter draws, noise draws)."""
+    ``diagram.SetRandomContext(context, RandomGenerator(seed))``. When the sensor's params
+    use them, the per-fingertip errors' draws are connected too (finger_bias_draws, uniform
+    and latched like the taxels'; finger_noise_draws, gaussian every period). Returns the
+    taxels' two sources (parameter draws, noise draws)."""
     if not parameter_sampling_interval > 0:
         raise ValueError(f"parameter_sampling_interval must be positive, got "
                          f"{parameter_sampling_interval!r}")
@@ -603,4 +675,16 @@ def AddTactileRandomSources(builder, sensor: TactileSensorModel, *,
         RandomSource(RandomDistribution.kGaussian, noise_port.size(), sensor.params().period))
     builder.Connect(parameter_source.get_output_port(0), draws_port)
     builder.Connect(noise_source.get_output_port(0), noise_port)
+    # The per-fingertip errors' sources come after, so that the taxels' draws of a seed
+    # are the same with them or without.
+    params = sensor.params()
+    if params.uses_finger_bias:
+        port = sensor.get_finger_bias_draws_input_port()
+        builder.Connect(builder.AddNamedSystem(f"{name}_finger_bias_draws", RandomSource(
+            RandomDistribution.kUniform, port.size(), parameter_sampling_interval))
+            .get_output_port(0), port)
+    if params.finger_noise_std > 0:
+        port = sensor.get_finger_noise_draws_input_port()
+        builder.Connect(builder.AddNamedSystem(f"{name}_finger_noise_draws", RandomSource(
+            RandomDistribution.kGaussian, port.size(), params.period)).get_output_port(0), port)
     return parameter_source, noise_source
