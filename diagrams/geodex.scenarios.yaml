@@ -50,17 +50,21 @@ wrench_grasp:
   arm_motion:  # hold until 3 s, lift 5 cm by 4 s, hold, put back by 7 s
     times: [0.0, 3.0, 4.0, 6.0, 7.0]
     offsets: [[0, 0, 0], [0, 0, 0], [0, 0, 0.05], [0, 0, 0.05], [0, 0, 0]]
+  # The forces are judged once lifted (4-6 s), where they balance gravity alone: before
+  # the lift the table carries part of the weight.
   metrics:
-    convergence_time: 2.0
+    convergence_time: 4.0
     hold_start: 1.5
     lift_end: 6.0
     lift_height: 0.05
   object_params: {mass: 0.3, com: [0.0408, 0.0, 0.0], finger_friction: 0.9}
   # Planned at grasp time (the paper's way); replanned only if the contacts move by 2 cm.
-  planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.02, replan_angle: 0.5}
-  # A stiff hand: with the model's soft joint PD (p 3 N*m/rad) the fingers give way by
-  # millimetres when the table lets go of the weight, and the wrench turned 10-50 deg in
-  # the hand; at p 50 it turns under 1 deg. The admittance stiffness K scales with it.
+  # min_force 3 sigma: a finger's true normal force stays positive under a 3-sigma reading
+  # error (at 0.5 N a finger let go in the load change of the lift: README "Closed loop").
+  planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0, replan_distance: 0.02, replan_angle: 0.5}
+  # A stiff hand, a documented deviation from the real hand's p <= 3 N*m/rad (README
+  # "Closed loop", the sweep of p): at p 3 the wrench turned 4-22 deg in the hand at the
+  # lift, at p 50 under 1 deg in 7 of 8 trials. The admittance stiffness K scales with it.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
   camera_position: [0.85, 0.45, 0.35]
@@ -130,9 +134,13 @@ cylinder_grasp:
   arm_motion:
     times: [0.0, 3.0, 4.0, 6.0, 7.0]
     offsets: [[0, 0, 0], [0, 0, 0], [0, 0, 0.05], [0, 0, 0.05], [0, 0, 0]]
-  metrics: {convergence_time: 2.0, hold_start: 1.5, lift_end: 6.0, lift_height: 0.05}
+  # The forces judged once lifted (4-6 s), as for the wrench.
+  metrics: {convergence_time: 4.0, hold_start: 1.5, lift_end: 6.0, lift_height: 0.05}
   object_params: {mass: 0.36, com: [0, 0, 0], finger_friction: 0.8}
-  planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.005, replan_angle: 0.2}
+  # min_force 1 N: at 1.5 N (the wrench's 3 sigma) the estimate's error stayed at 0.2 N
+  # and the can turned 1.1-1.4 deg (6 of 7 trials at the paper's sensor level); at 0.5 N
+  # and 1 N it held (README "Closed loop").
+  planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0, replan_distance: 0.005, replan_angle: 0.2}
   # The stiff hand of wrench_grasp: at the model's p 3 the can turned 6.5 deg at the lift.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
@@ -206,7 +214,9 @@ screwdriver_pivot:
     squeeze: 0.002  # held from the first instant: lying free it would fall onto its handle
     pad_alignment: 0.8
     hand_alignment: 1.5
-    nominal_positions: *grasp_nominal
+    # The arm turned a little toward the handle: from the others' nominal the IK lands on
+    # an arm folded into itself (links 1 and 3 overlapping).
+    nominal_positions: {<<: *grasp_nominal, fr3_joint1: -0.3}
   # The hand's base carries the handle along the whole arc about the tip (the fingers
   # hold); the inverse kinematics found no finger motion for a 2/3 share here.
   pivot:

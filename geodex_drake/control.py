@@ -119,10 +119,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                 else feedback_system.get_estimated_forces_output_port())  # none: no error
     _connect_finger_part(builder, observed, controller.get_observed_forces_input_port(),
                          num_extrinsic)
-    # "normal": the sensed normals' projector, whichever force is fed back.
-    projector_system = raw_system if admittance.error == "normal" else feedback_system
-    builder.Connect(projector_system.get_observable_output_port(),
+    builder.Connect(feedback_system.get_observable_output_port(),
                     controller.get_observable_input_port())
+    builder.Connect(sensor.get_contact_normals_output_port(),
+                    controller.get_contact_normals_input_port())
     builder.Connect(sensor.get_in_contact_output_port(), controller.get_in_contact_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_plant_state_input_port())
     builder.Connect(controller.get_hand_desired_state_output_port(),

@@ -20,7 +20,8 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
                hand_direction_W=(0.0, 0.0, -1.0), hand_alignment: float = 0.6,
                clearance: float = 0.03, nominal=None, attempts: int = 10,
                fixed_position_indices=(), link_clearance: float | None = None,
-               avoid_bodies=(), hand_model_instance=None) -> np.ndarray:
+               avoid_bodies=(), hand_model_instance=None,
+               self_collision_instances=()) -> np.ndarray:
     """Plant positions q (arm and hand; the object stays where `plant_context` has it)
     that put each finger's skin on its contact point, `squeeze` [m] deep, with its pad
     normal (+x of the fingertip frame) within `pad_alignment` [rad] of the contact normal,
@@ -34,8 +35,11 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     at their values in `plant_context`. With `link_clearance` [m], every collision
     geometry of the hand except the grasp's fingertip skins keeps that distance from the
     object and from each body in `avoid_bodies` (e.g. the table); `plant_context` must
-    then belong to a Diagram with the plant's SceneGraph. Raises InverseKinematicsError if
-    the IK fails.
+    then belong to a Diagram with the plant's SceneGraph. With self_collision_instances
+    (model instances, e.g. the arm), an answer in which their bodies' collision
+    geometries overlap (the arm through itself) is rejected and the next attempt made
+    (the SceneGraph is needed then too). Raises InverseKinematicsError
+    if the IK fails.
     """
     hand = (hand_model_instance if hand_model_instance is not None
             else plant.GetModelInstanceByName("allegro_hand"))
@@ -82,6 +86,7 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
     prog.AddQuadraticErrorCost(np.eye(len(q)), q_nominal, q)
     # The IK is local: start from the nominal, then from seeded perturbations of it.
     rng = np.random.default_rng(0)
+    self_collisions = 0
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     for attempt in range(attempts):
         guess = q_nominal if attempt == 0 else np.clip(
@@ -90,12 +95,33 @@ def SolveGrasp(plant, plant_context, *, object_body, fingers, contact_points_O,
         prog.SetInitialGuess(q, guess)
         result = Solve(prog)
         if result.is_success():
-            return result.GetSolution(q)
+            solution = result.GetSolution(q)
+            if not self_collision_instances or not _self_colliding(
+                    plant, plant_context, solution, self_collision_instances):
+                return solution
+            self_collisions += 1
     violated = ", ".join(sorted({name.split("[")[0] for name in
                                  result.GetInfeasibleConstraintNames(prog)})) or "none named"
     raise InverseKinematicsError(f"no grasp with {list(fingers)} found by IK in {attempts} "
                                  f"attempts ({result.get_solution_result().name}; violated: "
-                                 f"{violated})")
+                                 f"{violated}; {self_collisions} solutions rejected for "
+                                 f"self-collision)")
+
+
+def _self_colliding(plant, plant_context, q, instances) -> bool:
+    """Whether, at positions q, two collision geometries of the bodies of `instances` that
+    may collide (SceneGraph's candidates: not filtered) overlap. (A check of the IK's
+    answer rather than a constraint in it: distance constraints between the arm's own
+    shapes made the IK's answer differ from one call to the next.)"""
+    saved = plant.GetPositions(plant_context)
+    plant.SetPositions(plant_context, q)
+    query = plant.get_geometry_query_input_port().Eval(plant_context)
+    geometries = {g for instance in instances for index in plant.GetBodyIndices(instance)
+                  for g in plant.GetCollisionGeometriesForBody(plant.get_body(index))}
+    overlapping = any(pair.id_A in geometries and pair.id_B in geometries
+                      for pair in query.ComputePointPairPenetration())
+    plant.SetPositions(plant_context, saved)
+    return overlapping
 
 
 def _keep_links_clear(ik, plant, plant_context, hand, fingers, bodies, distance) -> None:

@@ -122,7 +122,9 @@ class _IkPlant:
                           fingers=grasp.fingers, contact_points_O=grasp.contact_points,
                           contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
                           hand_direction_W=grasp.hand_direction,
-                          link_clearance=grasp.link_clearance, avoid_bodies=table, **options)
+                          link_clearance=grasp.link_clearance, avoid_bodies=table,
+                          self_collision_instances=[plant.GetModelInstanceByName(ARM)],
+                          **options)
 
 
 def _grasp_positions(ik: _IkPlant, grasp: GraspSpec) -> np.ndarray:

@@ -249,14 +249,19 @@ def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True
         if traces:
             for feedback in FEEDBACK:
                 stats = document["feedback"].get(feedback)
-                record = representative_record(stats["records"]) if stats else None
-                if record is None:
-                    continue
-                say(f"{document['scenario']} {feedback}: simulating trial {record['trial']} "
-                    f"(seed {record['seed']}) again for its force traces")
-                result = rerun_trial(document, record)
-                written.append(PlotForceTraces(
-                    result, out_dir / f"traces_{document['scenario']}_{feedback}.png"))
+                records = stats["records"] if stats else []
+                failures = [r for r in records if not r.get("success")]
+                # The median trial, and the median failure (which mechanism failed it).
+                for suffix, record in (("", representative_record(records)),
+                                       ("_failure", representative_record(failures))):
+                    if record is None:
+                        continue
+                    say(f"{document['scenario']} {feedback}: simulating trial "
+                        f"{record['trial']} (seed {record['seed']}) again for its force "
+                        f"traces")
+                    result = rerun_trial(document, record)
+                    written.append(PlotForceTraces(result, out_dir / (
+                        f"traces_{document['scenario']}_{feedback}{suffix}.png")))
         angles = plot_angles(document, out_dir / f"angles_{document['scenario']}.png")
         if angles is not None:
             written.append(angles)

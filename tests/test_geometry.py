@@ -345,3 +345,54 @@ def test_torque_tolerance_accepts_a_pinch_slightly_off_the_com():
     assert plan_forces(soft).min_margin > -1e-9
     with pytest.raises(ValueError, match=r"torque_tolerance must be in \[0, "):
         ContactSet(**pinch, torque_tolerance=-1.0)
+
+
+@given(contacts=grasps, seed=st.integers(0, 1000))
+def test_the_sensed_normal_projector_keeps_the_normal_parts_the_estimate_can_change(
+        contacts, seed):
+    """P = sensed_normal_projector(range(K), normals) is an orthogonal projector onto
+    normal-only forces; every estimate change K dm has its normal part in range(P), and a
+    normal pattern orthogonal to all of them (one the readings cannot move) is removed.
+    With the readings' own range (raw: each normal) it is each normal's projector."""
+    from geodex_drake.geometry.estimation import sensed_normal_projector
+    assume(contacts.num_contacts == contacts.num_fingers)
+    k = contacts.num_fingers
+    normals = contacts.normals[:k]
+    K = LinearEstimator.build(contacts).K
+    U, s, _ = np.linalg.svd(K, full_matrices=False)
+    observable = U[:, s > 1e-9] @ U[:, s > 1e-9].T
+    P = sensed_normal_projector(observable, normals)
+    np.testing.assert_allclose(P @ P, P, atol=1e-9)
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    P_N = sensed_normal_projector(np.eye(3 * k), normals)  # every normal
+    np.testing.assert_allclose(P_N @ P, P, atol=1e-9)  # normal-only
+    dm = np.random.default_rng(seed).normal(size=k)
+    change = P_N @ (K @ dm)
+    np.testing.assert_allclose(P @ change, change, atol=1e-9)
+    unseen = P_N - P  # the normal patterns no reading change can move
+    np.testing.assert_allclose(unseen @ (K @ dm), 0.0, atol=1e-9)
+    blocks = np.zeros((3 * k, 3 * k))
+    for i, n in enumerate(normals):
+        blocks[3 * i:3 * i + 3, 3 * i:3 * i + 3] = np.outer(n, n) / (n @ n)
+    np.testing.assert_allclose(P_N, blocks, atol=1e-12)
+
+
+def test_two_fingers_on_one_face_and_a_thumb_leave_one_normal_pattern_unseen():
+    """The wrench: thumb on -y, index and middle on +y. The estimate cannot change the
+    one normal pattern that equilibrium across the faces fixes (a net push along y); it
+    is left out, and the squeezes are kept."""
+    from geodex_drake.geometry.estimation import sensed_normal_projector
+    contacts = ContactSet(positions=[[0.0, -0.015, 0.0], [-0.022, 0.015, 0.0],
+                                     [0.022, 0.015, 0.0]],
+                          normals=[[0, 1, 0], [0, -1, 0], [0, -1, 0]], friction=0.9,
+                          sigma=0.5, mass=0.3, com=[0.0, 0.0, 0.0], gravity=[0, 0, -9.81])
+    K = LinearEstimator.build(contacts).K
+    U, s, _ = np.linalg.svd(K, full_matrices=False)
+    P = sensed_normal_projector(U[:, s > 1e-9] @ U[:, s > 1e-9].T, contacts.normals)
+    assert round(np.trace(P)) == 2  # of 3 normal components
+    net_push = np.zeros(9)
+    net_push[[1, 4, 7]] = 1.0  # every finger's y-force +1: a net force, never in equilibrium
+    np.testing.assert_allclose(P @ net_push, 0.0, atol=1e-12)
+    squeeze = np.zeros(9)
+    squeeze[[1, 4, 7]] = [1.0, -0.5, -0.5]  # the thumb against both: balanced
+    np.testing.assert_allclose(P @ squeeze, squeeze, atol=1e-12)

@@ -106,3 +106,26 @@ def test_trials_report_command(tmp_path):
             "traces_sphere_pinch_estimated.png", "table_ii.md", "table_ii.csv",
             "estimators.csv", "estimators.png"} <= names
     assert "| 100 |" in (tmp_path / "table_ii.md").read_text()
+
+
+def test_the_report_traces_the_median_trial_and_the_median_failure(tmp_path, monkeypatch):
+    """Per feedback: the median trial's force traces, and the median failure's (which
+    mechanism failed it); the estimate's one failure is trial 3, raw's median trial 1."""
+    import geodex_drake.plotting
+    import geodex_drake.report as report
+    rerun = []
+    monkeypatch.setattr(report, "rerun_trial",
+                        lambda document, record: rerun.append(
+                            (record["feedback"], record["trial"])) or record)
+
+    def plot(result, path):
+        path.write_text("png")
+        return path
+
+    monkeypatch.setattr(geodex_drake.plotting, "PlotForceTraces", plot)
+    written = WriteReport(_document(), tmp_path, planning=False, estimators=False,
+                          progress=False)
+    assert rerun == [("estimated", 1), ("estimated", 3), ("raw", 1), ("raw", 1)]
+    assert {p.name for p in written} >= {
+        "traces_wrench_grasp_estimated.png", "traces_wrench_grasp_estimated_failure.png",
+        "traces_wrench_grasp_raw.png", "traces_wrench_grasp_raw_failure.png"}

@@ -696,6 +696,7 @@ def test_feedforward_is_J_transpose_f_des_of_the_grasping_fingers(hand_plant):
         controller.get_in_contact_input_port().FixValue(context, in_contact)
         controller.get_plant_state_input_port().FixValue(context, x)
         controller.get_observable_input_port().FixValue(context, np.eye(12).ravel())
+        controller.get_contact_normals_input_port().FixValue(context, np.tile([1.0, 0, 0], 4))
         update = controller.EvalUniquePeriodicDiscreteUpdate(context)
         np.testing.assert_array_equal(controller.get_hand_actuation_output_port().Eval(
             context), 0.0)  # the state, before the update
@@ -708,12 +709,15 @@ def test_feedforward_is_J_transpose_f_des_of_the_grasping_fingers(hand_plant):
     np.testing.assert_array_equal(actuation(False, [0, 1, 1, 0]), 0.0)
 
 
-def test_normal_error_is_the_observable_error_with_the_normals_projector(hand_plant):
-    """error "normal" is e = P (f_des - f_obs) with P the sensed normals' projector (the
-    station connects raw_forces.observable_W, whichever force is fed back): a tangential
-    error moves nothing, a normal one K^-1 J^T (n n^T e)."""
+def test_normal_error_acts_along_the_sensed_normals_on_what_can_change(hand_plant):
+    """error "normal": e = P (f_des - f_obs), P = sensed_normal_projector(observable_W,
+    contact_normals_W): with the raw readings' observable (each normal), the index's
+    normal part of the error, K^-1 J^T (n n^T e), and a tangential error moves nothing;
+    with an observed force that cannot change the index's force at all, nothing."""
     x, J = _flexed_index(hand_plant)
     n = np.array([0.0, 0.6, 0.8])
+    normals = np.tile([1.0, 0.0, 0.0], 4)
+    normals[3:6] = n
     P = np.zeros((12, 12))
     P[3:6, 3:6] = np.outer(n, n)
     controller = AdmittanceController(hand_plant, params=AdmittanceParams(
@@ -726,8 +730,14 @@ def test_normal_error_is_the_observable_error_with_the_normals_projector(hand_pl
     controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
     controller.get_plant_state_input_port().FixValue(context, x)
     controller.get_observable_input_port().FixValue(context, P.ravel())
+    with pytest.raises(RuntimeError, match="needs the contact_normals_W input"):
+        controller.joint_step(context)
+    controller.get_contact_normals_input_port().FixValue(context, normals)
     np.testing.assert_allclose(controller.joint_step(context),
                                J.T @ (np.outer(n, n) @ desired[3:6]) / 25.0, atol=1e-12)
+    controller.get_observable_input_port().FixValue(context, np.zeros(144))
+    np.testing.assert_allclose(controller.joint_step(context), 0.0, atol=1e-15)
+    controller.get_observable_input_port().FixValue(context, P.ravel())
     desired[3:6] = np.cross(n, [1.0, 0.0, 0.0])  # tangential
     controller.get_desired_forces_input_port().FixValue(context, desired)
     np.testing.assert_allclose(controller.joint_step(context), 0.0, atol=1e-15)

@@ -165,3 +165,29 @@ class EstimatorCache:
                                                     extrinsic_weight=self.extrinsic_weight)
             self.builds += 1
         return self._estimator
+
+
+def sensed_normal_projector(observable, normals, touching=None, *, tolerance=1e-9):
+    """The orthogonal projector onto the normal components that an observed force can
+    change: range(P_N P), with P (3k, 3k) the projector onto what the observed force can
+    show (its map from the readings; `observable`) and P_N = blockdiag(n_i n_i^T) the
+    sensed unit normals' (normals (k, 3); a finger not `touching` (k,) bool gets 0).
+
+    The normal part of an error outside this range never changes, whatever the fingers
+    do to the readings: for the raw readings (P = P_N) it is every normal component;
+    for the FE-plane estimate of three fingers on two parallel faces (the wrench), the
+    one normal combination fixed by equilibrium across the faces is left out."""
+    P = np.asarray(observable, dtype=float)
+    n = np.asarray(normals, dtype=float).reshape(-1, 3)
+    if P.shape != (3 * len(n), 3 * len(n)):
+        raise ValueError(f"observable must be ({3 * len(n)}, {3 * len(n)}) for {len(n)} "
+                         f"normals, got shape {P.shape}")
+    keep = np.ones(len(n), dtype=bool) if touching is None else np.asarray(touching, bool)
+    lengths = np.linalg.norm(n, axis=1, keepdims=True)
+    unit = np.divide(n, lengths, out=np.zeros_like(n), where=lengths > 0) * keep[:, None]
+    P_N = np.zeros_like(P)
+    for i, u in enumerate(unit):
+        P_N[3 * i:3 * i + 3, 3 * i:3 * i + 3] = np.outer(u, u)
+    U, s, _ = np.linalg.svd(P_N @ P)
+    basis = U[:, s > tolerance * max(1.0, s[0] if len(s) else 0.0)]
+    return basis @ basis.T

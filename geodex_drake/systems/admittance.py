@@ -7,6 +7,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
+from geodex_drake.geometry.estimation import sensed_normal_projector
 from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
 from geodex_drake.systems.common import check_fingers, check_positive
 
@@ -29,9 +30,13 @@ class AdmittanceParams:
     its force error [compliance: m/N per update; damping: m], where J^T e also moves it
     across (J J^T is not isotropic), loading friction that a normal-force sensor cannot
     see.
-    error: "full", the paper's e = f_des - f_obs, or "observable", e = P (f_des - f_obs)
-    with P the observed force's projector (ForceEstimator's observable_W): only the part
-    of the error that the observed force can show is acted on (see the controller)."""
+    error: which part of f_des - f_obs is acted on (see the controller): "normal" (the
+    default), each finger's component along its sensed normal; "full", the paper's
+    whole error; "observable", the part the observed force can show (ForceEstimator's
+    observable_W of the force fed back).
+    feedforward: also output the planned forces as joint torques, tau = J^T f_des, for
+    the plant's actuation input (added to the joint PD), so that the PD does not have
+    to be deflected to carry them."""
 
     period: float = 0.01
     stiffness: float = 30.0
@@ -61,8 +66,24 @@ class AdmittanceParams:
 
 
 class AdmittanceController(LeafSystem):
-    """dq = K^-1 J(q)^T (f_des - f_obs), integrated in discrete state into the hand's
-    desired joint positions, for the hand's low-level PD.
+    """dq = K^-1 J(q)^T e, e = P (f_des - f_obs), integrated in discrete state into the
+    hand's desired joint positions, for the hand's low-level PD; with feedforward, the
+    joint torques J(q)^T f_des too.
+
+    The error acted on (params.error). A tactile fingertip reads its normal force only,
+    so every observed force, the estimate as well as the raw readings, changes with the
+    fingers' motion only through the normal readings. The paper's law integrates the
+    whole error, P = I: a tangential error (friction the sensor cannot see) and, where
+    two fingers' normals are parallel (the wrench's index and middle on one face), their
+    squeeze along the face never decrease, so they wind up, moving the fingertips across
+    the faces, which loads friction that nothing senses. "normal" (the default) keeps
+    each finger's component along its sensed normal, P = blockdiag(n_i n_i^T), for the
+    estimate and the raw readings alike: both are then compared with the desired normal
+    forces, and the planned tangential forces are carried by the feed-forward torques.
+    "observable" keeps the range of the observed force's map from the readings (for the
+    estimate it includes the tangential parts the FE-plane couples to the readings); it
+    turned the wrench 2-14 deg in the hand where "normal" turned it under 2 deg (README
+    "Closed loop"), so it is kept for comparison only, with "full".
 
     .. pydrake_system::
         name: AdmittanceController
@@ -72,9 +93,10 @@ class AdmittanceController(LeafSystem):
         - in_contact
         - plant_state
         - hand_reference_state (optional)
-        - observable_W (for error "observable")
+        - observable_W (for error "normal" and "observable")
         output_ports:
         - hand_desired_state
+        - hand_actuation
 
     desired_forces_W, observed_forces_W: (4*3 + ...,) forces ON the object at each finger
         in W [N] (the planner's and the estimator's outputs; entries after the four
@@ -86,21 +108,21 @@ class AdmittanceController(LeafSystem):
     hand_reference_state: (2 n_hand,) [q_ref; v_ref], a planned motion of the hand's
         joints (e.g. the fingers' part of a pivot) [rad, rad/s]; optional. When
         connected, each update also moves q_d by v_ref * period, and v_d = v_ref.
-    observable_W: (12 * 12,) row-major projector P onto the finger forces the observed
-        force can show (ForceEstimator.observable_W of the estimator fed back); needed
-        with params.error "observable", where the law acts on e = P (f_des - f_obs).
-        Why: the observed force moves only in range(P) as the readings change, so an
-        error component outside it never decreases however the fingers move; integrated,
-        it winds up (the wrench's index and middle on one face: their squeeze along the
-        face is invisible to every normal-force reading). For the raw readings P keeps
-        each finger's normal component, so the baseline compares readings with the
-        desired normal forces.
+    observable_W: (12 * 12,) row-major projector P of the error (above): for "normal",
+        the sensed normals' (raw_forces.observable_W, whichever force is fed back); for
+        "observable", ForceEstimator.observable_W of the force fed back. Not used with
+        "full".
     hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
         plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
         reference.
+    hand_actuation: (n_hand,) the feed-forward joint torques sum_i J_i^T f_des,i over
+        the touching fingers of the grasp once two touch (zero before, and with
+        params.feedforward off), in the hand's actuator order, for
+        plant.get_actuation_input_port(hand) [N*m]; held between updates.
 
     J is the translational Jacobian of each fingertip frame origin, in W, with respect to
-    the hand's joint velocities. A force error e (the finger should push harder along
+    the hand's joint velocities (f_des acts there: the contact point is within the
+    fingertip's 12 mm radius of it, a torque error under 0.012 |f| the PD absorbs). A force error e (the finger should push harder along
     e) moves the fingertip along J J^T e / K. Each update is rate limited, then q_d is
     clamped to the joint limits. The state q_d starts at the plant's default hand
     positions; set it with SetDesiredPositions. This system keeps a scratch plant
@@ -136,6 +158,7 @@ class AdmittanceController(LeafSystem):
             "plant_state", plant.num_positions() + plant.num_velocities())
         self._reference = self.DeclareVectorInputPort("hand_reference_state", 2 * n_hand)
         self._observable = self.DeclareVectorInputPort("observable_W", (3 * n) ** 2)
+        self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
         self._n_hand = n_hand
         # The state is the desired state [q_d; v_d] (v_d = 0 without a reference).
         self._desired_state = self.DeclareDiscreteState(np.r_[default_q, np.zeros(n_hand)])
@@ -151,6 +174,7 @@ class AdmittanceController(LeafSystem):
     def get_plant_state_input_port(self): return self._plant_state
     def get_hand_reference_state_input_port(self): return self._reference
     def get_observable_input_port(self): return self._observable
+    def get_contact_normals_input_port(self): return self._normals
     def get_hand_desired_state_output_port(self): return self._output
     def get_hand_actuation_output_port(self): return self._actuation
 
@@ -178,14 +202,20 @@ class AdmittanceController(LeafSystem):
         self._plant.SetPositionsAndVelocities(self._scratch_plant_context, x)
         error = np.reshape(self._desired_forces.Eval(context), (-1, 3)) \
             - np.reshape(self._observed_forces.Eval(context), (-1, 3))
+        touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         if self._params.error != "full":
             if not self._observable.HasValue(context):
-                raise RuntimeError("AdmittanceController: error 'observable' needs the "
-                                   "observable_W input (ForceEstimator.observable_W)")
+                raise RuntimeError(f"AdmittanceController: error {self._params.error!r} needs "
+                                   f"the observable_W input (ForceEstimator.observable_W; "
+                                   f"error 'full' does not)")
             n = len(FINGERS)
             P = np.reshape(self._observable.Eval(context), (3 * n, 3 * n))
+            if self._params.error == "normal":
+                if not self._normals.HasValue(context):
+                    raise RuntimeError("AdmittanceController: error 'normal' needs the "
+                                       "contact_normals_W input (the sensed normals)")
+                P = sensed_normal_projector(P, self._normals.Eval(context), touching)
             error = (P @ error[:n].reshape(-1)).reshape(n, 3)
-        touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))
         tau = np.zeros(len(self._v_indices))
