@@ -202,8 +202,10 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
         in the same window [m];
     lift_m: how far the object rose with the flange (its highest point in the window
         minus its height at hold_start) [m];
-    success: rotation <= max_rotation (if judged), displacement <= max_displacement, and
-        the object followed at least min_lift_fraction of the lift (not dropped)."""
+    success: every grasp finger touches the object at the end of that window (still
+        grasped; a grasp that never touched, or let go, fails), rotation <= max_rotation
+        (if judged), displacement <= max_displacement, and the object followed at least
+        min_lift_fraction of the lift (not dropped)."""
     spec = scenario.metrics
     t = result.times
     fingers = [FINGERS.index(f) for f in result.fingers]
@@ -233,7 +235,11 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     lift = float(heights.max() - heights[0]) if window.any() else None
     lifted = spec.lift_height <= 0 or (lift is not None
                                        and lift >= spec.min_lift_fraction * spec.lift_height)
-    still = (displacement is not None and displacement <= spec.max_displacement
+    # Still grasped at the end of the window: every grasp finger touches the object.
+    end = np.flatnonzero(window)[-1] if window.any() else None
+    grasped = end is not None and bool(np.all(
+        result.in_contact[end, fingers] & (np.linalg.norm(result.true[end, fingers], axis=1) > 0)))
+    still = (grasped and displacement is not None and displacement <= spec.max_displacement
              and (spec.max_rotation is None or rotation <= spec.max_rotation))
     fed_back = (None if result.observed is None
                 else error(result.observed, along_normals=scenario.admittance.error == "normal"))

@@ -282,23 +282,26 @@ PINCH = {"duration": 1.5, "metrics": {"convergence_time": 1.0, "hold_start": 0.5
 
 
 def test_shortened_trials_judge_the_grasps():
-    """Three trials per feedback of the shortened sphere pinch, in two processes. Trial 0's
-    perturbed grasp knocks the sphere away at 0.1 s (the thumb never touches it): a failure
-    without a force error, whatever the feedback. Trials 1 and 2 hold it with the estimate
-    fed back and have a force error. (Which feedback's error is smaller is not judged here:
-    compared alike, along the sensed normals, the two are 0.09-0.3 N in 1.5 s; the
-    closed-loop tests and the README's trials compare them.)"""
+    """Three trials per feedback of the shortened sphere pinch, in two processes: each
+    holds the sphere and has a force error. The negative control: one trial with the
+    fingers placed 1 cm off the sphere and not closing is a failure without a force
+    error (nothing touched: missing, not 0 N). (Which feedback's error is smaller is not
+    judged here: compared alike, along the sensed normals, the two are 0.01-0.1 N in
+    1.5 s; the README's trials compare them.)"""
     document = trials.run_trials("sphere_pinch", n=3, seed=0, overrides=PINCH, workers=2,
                                  progress=False)
     records = _records(document)
-    for feedback in ("estimated", "raw"):
-        lost = records[feedback, 0]
-        assert not lost["success"] and lost["object_displacement_m"] > 0.1
-        assert lost["force_error_N"] is None and lost["force_error_true_N"] is None
     estimated = document["feedback"]["estimated"]
-    assert (estimated["n"], estimated["successes"]) == (3, 2)
-    assert estimated["force_error_N"]["failure"]["n"] == 0  # the lost sphere has none
-    for trial in (1, 2):
-        held, raw = records["estimated", trial], records["raw", trial]
-        assert held["success"] and held["object_displacement_m"] < 0.002
-        assert 0 < held["force_error_N"] < 0.2 and 0 < raw["force_error_N"] < 0.5
+    assert (estimated["n"], estimated["successes"]) == (3, 3)
+    for (feedback, trial), record in records.items():
+        assert record["success"] and record["object_displacement_m"] < 0.002
+        assert 0 < record["force_error_N"] < 0.2 and 0 < record["force_error_true_N"] < 0.5
+    apart = trials.run_trials("sphere_pinch", n=1, seed=0, feedbacks=["estimated"],
+                              overrides={**PINCH, "grasp": {"contact_points": [
+                                  [0, -0.04, 0], [0, 0.04, 0]]},  # the sphere's radius is 3 cm
+                                  "admittance": {"closing_force": 0.0}},
+                              workers=1, progress=False)
+    (lost,) = apart["feedback"]["estimated"]["records"]
+    assert not lost["success"]
+    assert lost["force_error_N"] is None and lost["force_error_true_N"] is None
+    assert apart["feedback"]["estimated"]["force_error_N"]["failure"]["n"] == 0
