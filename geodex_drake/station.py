@@ -83,6 +83,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
       force_planner.status: (1,) a Status.
       admittance_controller.hand_desired_state: (2 * 16,) the hand's desired [q; v] in
           its actuator order [rad, rad/s] (the hand's PD input).
+      admittance_controller.hand_actuation: (16,) the feed-forward joint torques J^T f_des
+          in the hand's actuator order [N*m] (added to the hand's PD).
     Which of estimated_forces_W and raw_forces.estimated_forces_W is fed back is
     scenario.feedback.
     """
@@ -138,12 +140,15 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
             systems.force_estimator.get_status_output_port(),
             systems.force_estimator.get_saturated_fingers_output_port(),
             systems.force_estimator.get_missing_fingers_output_port(),
+            systems.force_estimator.get_observable_output_port(),
             systems.raw_forces.get_estimated_forces_output_port(),
             systems.raw_forces.get_status_output_port(),
+            systems.raw_forces.get_observable_output_port(),
             systems.force_planner.get_desired_forces_output_port(),
             systems.force_planner.get_margin_output_port(),
             systems.force_planner.get_status_output_port(),
-            systems.admittance_controller.get_hand_desired_state_output_port()):
+            systems.admittance_controller.get_hand_desired_state_output_port(),
+            systems.admittance_controller.get_hand_actuation_output_port()):
         builder.ExportOutput(port, f"{port.get_system().get_name()}.{port.get_name()}")
     diagram = builder.Build()
     diagram.set_name(f"geodex_station_{scenario.name or scenario.object}")

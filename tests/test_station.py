@@ -25,9 +25,10 @@ OUTPUT_PORTS = {
     "tactile_sensor.true_finger_forces", "object_pose.X_WB",
     "force_estimator.estimated_forces_W", "force_estimator.status",
     "force_estimator.saturated_fingers", "force_estimator.missing_fingers",
+    "force_estimator.observable_W", "raw_forces.observable_W",
     "raw_forces.estimated_forces_W", "raw_forces.status",
     "force_planner.desired_forces_W", "force_planner.margin", "force_planner.status",
-    "admittance_controller.hand_desired_state"}
+    "admittance_controller.hand_desired_state", "admittance_controller.hand_actuation"}
 
 
 def actuated_positions(plant, context, instance_name):
@@ -54,7 +55,8 @@ def test_station_builds_with_named_subsystems_and_ports(name):
                        ("tactile_sensor.true_contact_forces_W", 12),
                        ("force_estimator.estimated_forces_W", 3 * (4 + extrinsic)),
                        ("force_planner.desired_forces_W", 3 * (4 + extrinsic)),
-                       ("force_planner.margin", 1), ("admittance_controller.hand_desired_state", 32)]:
+                       ("force_planner.margin", 1), ("admittance_controller.hand_desired_state", 32),
+                       ("admittance_controller.hand_actuation", 16)]:
         assert diagram.GetOutputPort(port).size() == size, port
     # The default context, and a random one, start at the grasp: each finger's skin on its
     # contact point; the hand's desired positions there too, the arm's reference at q0.
