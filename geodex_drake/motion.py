@@ -206,6 +206,19 @@ def _smooth(times, columns) -> PiecewisePolynomial:
                                                     zero_end_point_derivatives=True)
 
 
+def _hand_base_motion(pivot: PivotSpec, X_WO0, centre_W, turn) -> RigidTransform:
+    """The hand base's rigid motion (in W) when the object has turned by `turn` [deg]
+    about the pivot: it turns by pivot.arm_fraction of it about the grasp's centre
+    (centre_W, the contact points' mean at the start), and the centre follows the
+    object. So the fingers turn the object in the hand by the rest about that centre,
+    each contact moving by (its distance from the centre) x (the rest's angle), rather
+    than carrying it along the pivot's arc. With arm_fraction 1 it is the object's own
+    motion."""
+    centre_after = TurnAboutPivot(pivot, X_WO0, turn) @ centre_W
+    turning = TurnAboutPivot(pivot, X_WO0, pivot.arm_fraction * turn).rotation()
+    return RigidTransform(turning, centre_after - turning @ centre_W)
+
+
 def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O):
     """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle),
     the fingers' reference (the grasp's contacts kept on the turning object, by IK with
@@ -217,8 +230,9 @@ def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O
     X_WF0 = _flange_pose(plant, q0)
     times = np.r_[0.0, np.linspace(pivot.times[0], pivot.times[1], pivot.waypoints)]
     turns = ReferenceAngle(pivot, times) - pivot.start_angle
+    centre_W = X_WO0 @ np.mean(np.asarray(grasp.contact_points, dtype=float), axis=0)
     arm_columns = _arm_positions(plant, q0, [
-        TurnAboutPivot(pivot, X_WO0, pivot.arm_fraction * turn) @ X_WF0 for turn in turns])
+        _hand_base_motion(pivot, X_WO0, centre_W, turn) @ X_WF0 for turn in turns])
     arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
     hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
     hand_columns, q = [], q0.copy()
