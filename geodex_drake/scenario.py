@@ -140,7 +140,9 @@ class PivotSpec:
     start_angle, end_angle [deg]: the object's angle about the axis at the start (as the
     models place it) and at the end; it moves between them over `times` [s] (start, end),
     smoothly (zero speed at both ends). arm_fraction: the hand's base (the arm's flange)
-    turns about the axis by this fraction of the motion; the fingers do the rest.
+    turns by this fraction of the angle, about the grasp's centre (the contact points'
+    mean), which follows the object; the fingers turn the object in the hand by the rest
+    (at 1 the base follows the object rigidly).
     extrinsic_points: p_OE of the object's contacts with the table, in O [m]; their
     normals are the table's (W +z). steps: samples of the planned force trajectory;
     waypoints: inverse-kinematics waypoints of the arm and the fingers along it;
