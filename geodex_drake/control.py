@@ -50,9 +50,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     Args:
         object_body: the manipulated body; its pose places the COM.
         feedback: "estimated" closes the loop on the estimator, "raw" on the raw readings,
-            "none" opens it (the control condition): the controller sees no force error
-            and closes no finger, so the hand holds its grasp positions (and follows
-            hand_reference_state); the estimator and the raw baseline still run.
+            "none" opens it (the control condition): the controller sees no force error,
+            closes no finger and feeds no planned force forward, so the hand holds its
+            grasp positions (and follows hand_reference_state); the estimator and the raw
+            baseline still run.
         extrinsic_points_W, extrinsic_normals_W: fixed environment contacts (e.g. the
             pivot on the table), (num_extrinsic, 3) in W, normals into the object.
         planned_contacts: plan the force trajectory along these contacts (pivoting)
@@ -108,8 +109,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         _connect_contacts(builder, sensor, pose, planner_system, extrinsic_points,
                           extrinsic_normals)
 
-    if feedback == "none":
-        admittance = dc.replace(admittance, closing_force=0.0)
+    if feedback == "none":  # position references only: no closing, no feed-forward
+        admittance = dc.replace(admittance, closing_force=0.0, feedforward=False)
     controller = builder.AddNamedSystem("admittance_controller", AdmittanceController(
         plant, params=admittance, hand_model_instance=hand))
     feedback_system = raw_system if feedback == "raw" else estimator_system

@@ -144,7 +144,7 @@ def test_hand_gains_override_the_models_joint_pd():
 
 def _hand_command_motion(feedback):
     """How far the admittance controller moved the hand's commanded positions in 0.5 s of
-    the sphere pinch [rad]."""
+    the sphere pinch [rad], and its largest feed-forward torque then [N*m]."""
     scenario = LoadScenario(scenario_name="sphere_pinch",
                             overrides={"duration": 0.5, "feedback": feedback})
     station = MakeStation(scenario)
@@ -154,15 +154,18 @@ def _hand_command_motion(feedback):
     q0 = controller.desired_positions(controller.GetMyContextFromRoot(context))
     simulator.AdvanceTo(0.5)
     q = controller.desired_positions(controller.GetMyContextFromRoot(context))
-    return np.max(np.abs(q - q0))
+    tau = station.GetOutputPort("admittance_controller.hand_actuation").Eval(context)
+    return np.max(np.abs(q - q0)), np.max(np.abs(tau))
 
 
 def test_feedback_none_holds_the_grasp_positions_and_reports_no_fed_back_error():
     """The control condition: no force error reaches the controller, no finger closes, so
-    the commanded hand positions stay where the grasp put them; the estimated feedback
-    moves them (the negative control). Its run has no fed-back force error."""
-    assert _hand_command_motion("none") == 0.0
-    assert _hand_command_motion("estimated") > 1e-3
+    the commanded hand positions stay where the grasp put them and no planned force is fed
+    forward; the estimated feedback moves them and feeds the plan forward (the negative
+    control). Its run has no fed-back force error."""
+    assert _hand_command_motion("none") == (0.0, 0.0)
+    motion, torque = _hand_command_motion("estimated")
+    assert motion > 1e-3 and torque > 0.01
     result = RunExperiment(LoadScenario(scenario_name="sphere_pinch",
                                         overrides={"duration": 2.0, "feedback": "none"}),
                            progress=False)
