@@ -4,11 +4,13 @@
 
 keeps a copy of the document as trials_SCENARIO.json and writes, for the trials given:
 - table_iii.md / .csv: success rate with its 95% Wilson interval and the force error
-  (mean +- std over the successful and the failed trials) per scenario and feedback, next
+  (mean +- std over the successful and the failed trials) per scenario, sensor preset
+  (`--sensor`; the file names carry it when it is not hardware) and feedback, next
   to the paper's hardware success rates (Table III), for every trials_*.json in the folder
   (so reports of the wrench and the cylinder into one folder make one table);
 - traces_SCENARIO_FEEDBACK.png: the force traces of one representative trial per cell
-  (the one whose force error is the median of its cell), simulated again from its seed;
+  (the one whose force error is the median of its cell), simulated again from its seed,
+  and traces_SCENARIO_FEEDBACK_failure.png, the median failure's;
 - angles_SCENARIO.png for the pivots: the object's angle, mean +- std over the trials per
   feedback signal, with the reference (Fig. 16, 17);
 and, with `planning` and `estimators`, two figures that need no trials:
@@ -46,15 +48,28 @@ def _median_text(values) -> str:
     return f"{np.median(values):.2f}" if values else "n/a"
 
 
+def sensor_of(document) -> str:
+    """The sensor preset a trials document ran with (its overrides' `sensor`, else the
+    scenarios' hardware)."""
+    return (document.get("overrides") or {}).get("sensor", "hardware")
+
+
+def _label(document) -> str:
+    """SCENARIO, or SCENARIO_SENSOR for a sensor preset other than hardware (file names)."""
+    sensor = sensor_of(document)
+    return document["scenario"] + ("" if sensor == "hardware" else f"_{sensor}")
+
+
 def table_iii_rows(documents) -> list[dict]:
-    """One row per scenario and feedback signal of the trial documents."""
+    """One row per scenario, sensor preset and feedback signal of the trial documents."""
     rows = []
     for document in documents:
         for feedback, stats in document["feedback"].items():
             errors = stats["force_error_N"]
             judged = stats["n"] > 0
             rows.append({
-                "scenario": document["scenario"], "feedback": feedback, "n": stats["n"],
+                "scenario": document["scenario"], "sensor": sensor_of(document),
+                "feedback": feedback, "n": stats["n"],
                 "not run": stats.get("not_run", 0), "successes": stats["successes"],
                 "success rate": f"{100 * stats['success_rate']:.0f}%" if judged else "-",
                 "95% CI": (f"{100 * stats['ci_low']:.0f}-{100 * stats['ci_high']:.0f}%"
@@ -237,13 +252,15 @@ def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True
 
     documents = [] if document is None else [document]
     if document is not None:
-        copy = out_dir / f"trials_{document['scenario']}.json"
+        copy = out_dir / f"trials_{_label(document)}.json"
         copy.write_text(json.dumps(document, indent=2))
         written.append(copy)
         everything = [json.loads(path.read_text())
                       for path in sorted(out_dir.glob("trials_*.json"))]
         order = {"wrench_grasp": 0, "cylinder_grasp": 1}
-        everything.sort(key=lambda d: (order.get(d["scenario"], 2), d["scenario"]))
+        sensors = {"ideal": 0, "hardware": 1, "paper": 2}
+        everything.sort(key=lambda d: (order.get(d["scenario"], 2), d["scenario"],
+                                       sensors.get(sensor_of(d), 3)))
         written += write_table(table_iii_rows(everything), out_dir, "table_iii")
     for document in documents:
         if traces:
@@ -261,8 +278,8 @@ def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True
                         f"traces")
                     result = rerun_trial(document, record)
                     written.append(PlotForceTraces(result, out_dir / (
-                        f"traces_{document['scenario']}_{feedback}{suffix}.png")))
-        angles = plot_angles(document, out_dir / f"angles_{document['scenario']}.png")
+                        f"traces_{_label(document)}_{feedback}{suffix}.png")))
+        angles = plot_angles(document, out_dir / f"angles_{_label(document)}.png")
         if angles is not None:
             written.append(angles)
     if planning:

@@ -43,7 +43,7 @@ def test_table_iii_rows_and_files(tmp_path):
     assert rows[1]["force error, successes [N]"] == "n/a"  # none: missing, not 0 N
     assert rows[0]["rotation in the hand, median [deg]"] == "2.00"  # 0.5, 1.5, 2.5, 3.5
     md, path = write_table(rows, tmp_path, "table_iii")
-    assert md.read_text().count("\n") == 4 and "| wrench_grasp | raw |" in md.read_text()
+    assert md.read_text().count("\n") == 4 and "| wrench_grasp | hardware | raw |" in md.read_text()
     with path.open() as stream:
         assert list(csv.DictReader(stream))[0]["successes"] == "3"
 
@@ -79,8 +79,17 @@ def test_write_report_without_simulation(tmp_path):
     cylinder["scenario"] = "cylinder_grasp"
     WriteReport(cylinder, tmp_path, **options)
     table = (tmp_path / "table_iii.md").read_text()
-    assert table.index("| wrench_grasp | estimated") < table.index("| cylinder_grasp | raw")
+    assert (table.index("| wrench_grasp | hardware | estimated")
+            < table.index("| cylinder_grasp | hardware | raw"))
     assert "| 60% |" in table  # the paper's cylinder rate, next to ours
+    # The same scenario at another sensor preset: its own file, its own rows.
+    paper = _document()
+    paper["overrides"] = {"sensor": "paper"}
+    assert WriteReport(paper, tmp_path, **options)[0].name == "trials_wrench_grasp_paper.json"
+    table = (tmp_path / "table_iii.md").read_text()
+    assert (table.index("| wrench_grasp | hardware | raw")
+            < table.index("| wrench_grasp | paper | estimated")
+            < table.index("| cylinder_grasp | hardware |"))
 
 
 def test_write_report_of_no_trials_writes_no_table(tmp_path):
