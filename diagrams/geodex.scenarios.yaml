@@ -162,22 +162,23 @@ cube_pivot:
     # Across the cube on its -y and +y faces (O at the cube's centre), 5 cm above the table.
     contact_points: [[0, -0.04, 0.01], [0, 0.04, 0.01]]
     contact_normals: [[0, 1, 0], [0, -1, 0]]
-    # Pads within 17 deg of the faces (the hand nearly on its side); at 0.8 rad the index
-    # wraps round and its phalanges shove the cube.
+    # Pads within 17 deg of the faces; at 0.8 rad the index wraps round and its phalanges
+    # shove the cube. The hand points at least about 18 deg down from horizontal: on its
+    # side (hand_alignment 3), the index runs along the +y face, and the part of the turn
+    # the fingers do swings that face into its middle and distal links.
     pad_alignment: 0.3
-    hand_alignment: 3.0
+    hand_alignment: 1.25
     nominal_positions: *grasp_nominal
-  # About the vertical edge at the cube's (+x, +y) corner; the hand's base turns 0.85 of the
-  # way (the paper's precomputed path does about 2/3), the fingers the rest (by inverse
-  # kinematics with the links kept clear of the cube, which finds no finger motion for
-  # this grasp at 0.75 or less).
+  # About the vertical edge at the cube's (+x, +y) corner; the hand's base turns 2/3 of the
+  # way (the paper's precomputed path), the fingers the rest (by inverse kinematics with the
+  # links kept 2 mm clear of the cube; this grasp also allows 0.5-0.7).
   pivot:
     axis: [0, 0, 1]
     point: [0.04, 0.04, -0.04]
     start_angle: 58.0
     end_angle: 30.0
     times: [2.0, 8.0]
-    arm_fraction: 0.85
+    arm_fraction: 0.67
     extrinsic_points: [[0.04, 0.04, -0.04], [-0.04, 0.04, -0.04], [-0.04, -0.04, -0.04],
                        [0.04, -0.04, -0.04]]
   # Judged by the angle's tracking (DESIGN.md); the pivot's slip is reported.
