@@ -269,15 +269,17 @@ def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True
                 records = stats["records"] if stats else []
                 failures = [r for r in records if not r.get("success")]
                 # The median trial, and the median failure (which mechanism failed it).
+                results = {}
                 for suffix, record in (("", representative_record(records)),
                                        ("_failure", representative_record(failures))):
                     if record is None:
                         continue
-                    say(f"{document['scenario']} {feedback}: simulating trial "
-                        f"{record['trial']} (seed {record['seed']}) again for its force "
-                        f"traces")
-                    result = rerun_trial(document, record)
-                    written.append(PlotForceTraces(result, out_dir / (
+                    if record["trial"] not in results:
+                        say(f"{document['scenario']} {feedback}: simulating trial "
+                            f"{record['trial']} (seed {record['seed']}) again for its force "
+                            f"traces")
+                        results[record["trial"]] = rerun_trial(document, record)
+                    written.append(PlotForceTraces(results[record["trial"]], out_dir / (
                         f"traces_{_label(document)}_{feedback}{suffix}.png")))
         angles = plot_angles(document, out_dir / f"angles_{_label(document)}.png")
         if angles is not None:

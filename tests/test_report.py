@@ -134,7 +134,7 @@ def test_the_report_traces_the_median_trial_and_the_median_failure(tmp_path, mon
     monkeypatch.setattr(geodex_drake.plotting, "PlotForceTraces", plot)
     written = WriteReport(_document(), tmp_path, planning=False, estimators=False,
                           progress=False)
-    assert rerun == [("estimated", 1), ("estimated", 3), ("raw", 1), ("raw", 1)]
+    assert rerun == [("estimated", 1), ("estimated", 3), ("raw", 1)]  # raw's once
     assert {p.name for p in written} >= {
         "traces_wrench_grasp_estimated.png", "traces_wrench_grasp_estimated_failure.png",
         "traces_wrench_grasp_raw.png", "traces_wrench_grasp_raw_failure.png"}
