@@ -80,10 +80,13 @@ class AdmittanceController(LeafSystem):
     each finger's component along its sensed normal, P = blockdiag(n_i n_i^T), for the
     estimate and the raw readings alike: both are then compared with the desired normal
     forces, and the planned tangential forces are carried by the feed-forward torques.
-    "observable" keeps the range of the observed force's map from the readings (for the
-    estimate it includes the tangential parts the FE-plane couples to the readings); it
-    turned the wrench 2-14 deg in the hand where "normal" turned it under 2 deg (README
-    "Closed loop"), so it is kept for comparison only, with "full".
+    "normal" also leaves out the normal patterns the observed force cannot change
+    (geometry.estimation.sensed_normal_projector of observable_W and the sensed normals:
+    for the wrench's estimate, the net push across its faces, which equilibrium fixes).
+    "observable" keeps the whole range of the observed force's map from the readings (for
+    the estimate, the tangential parts the FE-plane couples to the readings too). On 8
+    wrench trials the estimate held 8 with "normal", 1 with "observable" and 1 with "full"
+    (README "The closed loop"), so those two are kept for comparison only.
 
     .. pydrake_system::
         name: AdmittanceController
@@ -94,6 +97,7 @@ class AdmittanceController(LeafSystem):
         - plant_state
         - hand_reference_state (optional)
         - observable_W (for error "normal" and "observable")
+        - contact_normals_W (for error "normal")
         output_ports:
         - hand_desired_state
         - hand_actuation
@@ -108,10 +112,12 @@ class AdmittanceController(LeafSystem):
     hand_reference_state: (2 n_hand,) [q_ref; v_ref], a planned motion of the hand's
         joints (e.g. the fingers' part of a pivot) [rad, rad/s]; optional. When
         connected, each update also moves q_d by v_ref * period, and v_d = v_ref.
-    observable_W: (12 * 12,) row-major projector P of the error (above): for "normal",
-        the sensed normals' (raw_forces.observable_W, whichever force is fed back); for
-        "observable", ForceEstimator.observable_W of the force fed back. Not used with
-        "full".
+    observable_W: (12 * 12,) row-major, the projector onto what the fed-back force can
+        show (ForceEstimator.observable_W of the estimator fed back; for the raw readings,
+        each normal's): P itself for "observable", its sensed-normal part for "normal".
+        Not used with "full".
+    contact_normals_W: (4 * 3,) the sensed unit normals (tactile_sensor.contact_normals_W),
+        for "normal".
     hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
         plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
         reference.
