@@ -615,6 +615,7 @@ def test_a_lone_touching_finger_holds_while_the_other_closes(hand_plant):
     (AdmittanceParams(max_joint_speed=-1.0), r"AdmittanceParams.max_joint_speed must be"),
     (AdmittanceParams(closing_force=-1.0), r"AdmittanceParams.closing_force must be >= 0"),
     (AdmittanceParams(error="normals"), r"AdmittanceParams.error must be one of"),
+    (AdmittanceParams(deadband=-0.1), r"AdmittanceParams.deadband must be >= 0, got -0.1"),
 ])
 def test_admittance_bad_parameters(hand_plant, params, pattern):
     with pytest.raises(ValueError, match=pattern):
@@ -741,6 +742,27 @@ def test_normal_error_acts_along_the_sensed_normals_on_what_can_change(hand_plan
     desired[3:6] = np.cross(n, [1.0, 0.0, 0.0])  # tangential
     controller.get_desired_forces_input_port().FixValue(context, desired)
     np.testing.assert_allclose(controller.joint_step(context), 0.0, atol=1e-15)
+
+
+def test_the_deadband_shrinks_each_fingers_error(hand_plant):
+    """deadband d: a finger's error e acts as e (1 - d / |e|), and not at all below d."""
+    x, J = _flexed_index(hand_plant)
+    desired = np.zeros(12)
+    desired[3:6] = [0.3, 0.0, 0.4]  # |e| = 0.5 N
+
+    def step(deadband):
+        controller = AdmittanceController(hand_plant, params=AdmittanceParams(
+            error="full", stiffness=25.0, deadband=deadband))
+        context = controller.CreateDefaultContext()
+        controller.get_desired_forces_input_port().FixValue(context, desired)
+        controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+        controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+        controller.get_plant_state_input_port().FixValue(context, x)
+        return controller.joint_step(context)
+
+    np.testing.assert_allclose(step(0.2), J.T @ (desired[3:6] * 0.6) / 25.0, atol=1e-12)
+    np.testing.assert_array_equal(step(0.6), 0.0)
+    np.testing.assert_allclose(step(0.0), J.T @ desired[3:6] / 25.0, atol=1e-12)
 
 
 def test_observable_error_needs_its_input(hand_plant):

@@ -36,7 +36,11 @@ class AdmittanceParams:
     observable_W of the force fed back).
     feedforward: also output the planned forces as joint torques, tau = J^T f_des, for
     the plant's actuation input (added to the joint PD), so that the PD does not have
-    to be deflected to carry them."""
+    to be deflected to carry them.
+    deadband [N]: each finger's error (after the projection) is shrunk by this much, to
+    zero below it, so that errors the sensor cannot resolve are not integrated; 0 (the
+    default) is off (README "The closed loop": 0.05 and 0.1 N held 26 of 30 wrench
+    trials at the paper's sensor level against 24 without, within the intervals)."""
 
     period: float = 0.01
     stiffness: float = 30.0
@@ -48,6 +52,7 @@ class AdmittanceParams:
     damping: float = 0.01
     error: str = "normal"
     feedforward: bool = True
+    deadband: float = 0.0
 
     def check(self) -> None:
         """Raises ValueError naming a field whose value the controller cannot use. (The
@@ -60,6 +65,8 @@ class AdmittanceParams:
             raise ValueError(f"AdmittanceParams.error must be one of {ERRORS}, got "
                              f"{self.error!r}")
         check_positive("AdmittanceParams", compliance=self.compliance, damping=self.damping)
+        if not np.isfinite(self.deadband) or self.deadband < 0:
+            raise ValueError(f"AdmittanceParams.deadband must be >= 0, got {self.deadband!r}")
         if not np.isfinite(self.closing_force) or self.closing_force < 0:
             raise ValueError(f"AdmittanceParams.closing_force must be >= 0, got "
                              f"{self.closing_force!r}")
@@ -222,6 +229,10 @@ class AdmittanceController(LeafSystem):
                                        "contact_normals_W input (the sensed normals)")
                 P = sensed_normal_projector(P, self._normals.Eval(context), touching)
             error = (P @ error[:n].reshape(-1)).reshape(n, 3)
+        if self._params.deadband > 0:  # shrink each finger's error by the deadband [N]
+            size = np.linalg.norm(error, axis=1, keepdims=True)
+            error = error * np.maximum(0.0, 1.0 - self._params.deadband
+                                       / np.maximum(size, 1e-12))
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))
         tau = np.zeros(len(self._v_indices))
