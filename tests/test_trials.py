@@ -209,14 +209,15 @@ def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
 
 @pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
 def test_an_interruption_stops_the_running_trials_at_once(signal_number, tmp_path):
-    """The signal comes once the first record is written, while the next trials run (about
-    5 s of wall time each): the command and its workers end within seconds, not when the
-    trials finish. Ctrl-C (SIGINT): status 130, the finished records kept in the JSON file
+    """The signal comes once the first record is written, while the next trials run (the
+    full 8 s wrench, about 7 s of wall time each, alone on this 2-core machine): the command
+    and its workers end within 4 s, well before those trials would finish. (With 1 s trials
+    the bound was 3 s, about one trial's time, and a loaded CI run once took 3.04 s.) Ctrl-C (SIGINT): status 130, the finished records kept in the JSON file
     and the hint to resume; SIGTERM ends the command at once (no handler)."""
     path = tmp_path / "trials.json"
     process = subprocess.Popen(
         [sys.executable, "-m", "geodex_drake", "trials", "wrench_grasp", "--n", "3", "--workers",
-         "2", "--duration", "1.0", "--quiet", "--json", str(path)],
+         "2", "--quiet", "--json", str(path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 240
@@ -227,13 +228,13 @@ def test_an_interruption_stops_the_running_trials_at_once(signal_number, tmp_pat
         process.send_signal(signal_number)
         interrupted = time.monotonic()
         stdout, stderr = process.communicate(timeout=60)
-        _, alive = psutil.wait_procs(workers, timeout=max(0.1, 3.0 - (time.monotonic()
+        _, alive = psutil.wait_procs(workers, timeout=max(0.1, 4.0 - (time.monotonic()
                                                                         - interrupted)))
         took = time.monotonic() - interrupted
     finally:
         process.kill()
     assert len(workers) >= 2 and not alive, f"workers still running: {alive}"
-    assert took < 3.0, f"took {took:.1f} s to stop"
+    assert took < 4.0, f"took {took:.1f} s to stop"
     records = [r for group in json.loads(path.read_text())["feedback"].values()
                for r in group["records"]]
     assert 1 <= len(records) < 6
