@@ -171,3 +171,39 @@ def test_feedback_none_holds_the_grasp_positions_and_reports_no_fed_back_error()
                            progress=False)
     assert result.observed is None and result.metrics["force_error_N"] is None
     assert result.metrics["force_error_true_N"] > 0  # the true forces are still judged
+
+
+def _arm_overlaps(scenario, q) -> bool:
+    """Whether two of the FR3's collision shapes overlap at plant positions q."""
+    from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+    from pydrake.systems.framework import DiagramBuilder
+
+    from geodex_drake.models import AddGeodexPlant
+    builder = DiagramBuilder()
+    plant, _, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
+    ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = plant.GetMyMutableContextFromRoot(diagram.CreateDefaultContext())
+    plant.SetPositions(context, q)
+    arm = plant.GetModelInstanceByName("fr3")
+    shapes = {g for index in plant.GetBodyIndices(arm)
+              for g in plant.GetCollisionGeometriesForBody(plant.get_body(index))}
+    query = plant.get_geometry_query_input_port().Eval(context)
+    return any(p.id_A in shapes and p.id_B in shapes for p in query.ComputePointPairPenetration())
+
+
+def test_a_grasp_with_the_arm_through_itself_is_refused():
+    """Cylinder trial 0's shifted grasp: the inverse kinematics' answers put FR3 link 1
+    into link 3 (that grasp launched the hand 9 cm at the first step); they are refused,
+    naming why, and every grasp the scenarios do use keeps the arm clear of itself."""
+    from geodex_drake.grasping import InverseKinematicsError
+    from geodex_drake.trials import trial_overrides
+    base = LoadScenario(scenario_name="cylinder_grasp")
+    shifted = LoadScenario(scenario_name="cylinder_grasp", overrides=trial_overrides(base, 0))
+    with pytest.raises(InverseKinematicsError, match=r"[1-9]\d* solutions rejected for "
+                                                     r"self-collision"):
+        PlanStationMotion(shifted)
+    for name in ScenarioNames():
+        scenario = LoadScenario(scenario_name=name)
+        assert not _arm_overlaps(scenario, PlanStationMotion(scenario).q0), name

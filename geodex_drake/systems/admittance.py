@@ -134,9 +134,10 @@ class AdmittanceController(LeafSystem):
         plant.get_actuation_input_port(hand) [N*m]; held between updates.
 
     J is the translational Jacobian of each fingertip frame origin, in W, with respect to
-    the hand's joint velocities (f_des acts there: the contact point is within the
-    fingertip's 12 mm radius of it, a torque error under 0.012 |f| the PD absorbs). A force error e (the finger should push harder along
-    e) moves the fingertip along J J^T e / K. Each update is rate limited, then q_d is
+    the hand's joint velocities; the feed-forward applies f_des there, at most the skin's
+    radius (12 mm) from the contact, and the moment it leaves out is the PD's and the
+    force loop's to carry. A force error e (the finger should push harder along e) moves
+    the fingertip along J J^T e / K. Each update is rate limited, then q_d is
     clamped to the joint limits. The state q_d starts at the plant's default hand
     positions; set it with SetDesiredPositions. This system keeps a scratch plant
     context for the Jacobians, so it supports only one context at a time.
@@ -213,8 +214,8 @@ class AdmittanceController(LeafSystem):
         now, in actuator order."""
         x = self._plant_state.Eval(context)
         self._plant.SetPositionsAndVelocities(self._scratch_plant_context, x)
-        error = np.reshape(self._desired_forces.Eval(context), (-1, 3)) \
-            - np.reshape(self._observed_forces.Eval(context), (-1, 3))
+        desired = np.reshape(self._desired_forces.Eval(context), (-1, 3))
+        error = desired - np.reshape(self._observed_forces.Eval(context), (-1, 3))
         touching = np.asarray(self._in_contact.Eval(context)) > 0.5
         if self._params.error != "full":
             if not self._observable.HasValue(context):
@@ -236,7 +237,6 @@ class AdmittanceController(LeafSystem):
         world = self._plant.world_frame()
         step = np.zeros(len(self._v_indices))
         tau = np.zeros(len(self._v_indices))
-        desired = np.reshape(self._desired_forces.Eval(context), (-1, 3))
         # Force control starts when two fingers of the grasp touch; until then a lone
         # touching finger holds (pushing alone, it would shove the object away).
         grasping = np.count_nonzero(touching[self._finger_indices]) >= 2
