@@ -108,6 +108,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     if planned_contacts is None:
         _connect_contacts(builder, sensor, pose, planner_system, extrinsic_points,
                           extrinsic_normals)
+    builder.Connect(planner_system.get_desired_forces_output_port(),
+                    estimator_system.get_prior_forces_input_port())
 
     if feedback == "none":  # position references only: no closing, no feed-forward
         admittance = dc.replace(admittance, closing_force=0.0, feedforward=False)

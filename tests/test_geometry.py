@@ -88,6 +88,53 @@ def test_eq5_is_biased_and_normal_consistent_is_not(rng):
     assert np.median(errors["projection"]) > 0.05
 
 
+@given(contacts=grasps, seed=st.integers(0, 1000))
+def test_with_the_plan_as_prior_exact_readings_of_the_plan_give_back_the_plan(contacts, seed):
+    try:
+        plan = plan_forces(contacts)
+    except PlanningError:
+        return
+    m = plan.normal_forces
+    rng = np.random.default_rng(seed)
+    for method in ("projection", "normal_consistent", "extrinsic_qp"):
+        estimator = LinearEstimator.build(contacts, method)
+        np.testing.assert_allclose(estimator.estimate(m, plan.forces), plan.forces, atol=1e-8)
+        # Any prior: still in equilibrium, and the readings' part is unchanged.
+        prior = rng.normal(scale=2.0, size=(contacts.num_contacts, 3))
+        readings = rng.uniform(0.0, 5.0, contacts.num_fingers)
+        f = estimator.estimate(readings, prior)
+        assert equilibrium_residual(contacts, f) < 1e-9
+        np.testing.assert_allclose(f - estimator.estimate(readings, np.zeros_like(prior)),
+                                   estimator.estimate(m, prior) - estimator.estimate(m),
+                                   atol=1e-9)
+        np.testing.assert_array_equal(estimator.estimate(readings, None),
+                                      estimator.estimate(readings))
+
+
+def test_the_plan_prior_removes_eq5s_bias_and_the_normals_still_count(rng):
+    """Eq. 5 misses an exactly read plan (the test above it); with the plan as prior
+    it does not, and a reading error still moves the estimate."""
+    for _ in range(20):
+        contacts = random_grasp(rng, num_fingers=3, shape="sphere", com_offset=0.2)
+        plan = plan_forces(contacts)
+        plain = estimate_forces(contacts, plan.normal_forces)
+        assert np.linalg.norm(plain - plan.forces) > 1e-3
+        with_prior = estimate_forces(contacts, plan.normal_forces, prior=plan.forces)
+        np.testing.assert_allclose(with_prior, plan.forces, atol=1e-9)
+        moved = estimate_forces(contacts, plan.normal_forces + [0.5, 0.0, 0.0],
+                                prior=plan.forces)
+        assert np.linalg.norm(moved - plan.forces) > 0.05
+
+
+def test_a_prior_of_the_wrong_shape_is_refused(rng):
+    contacts = random_grasp(rng, num_fingers=3, shape="sphere")
+    estimator = LinearEstimator.build(contacts)
+    with pytest.raises(ValueError, match=r"prior must be finite forces of shape \(3, 3\)"):
+        estimator.estimate(np.ones(3), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="prior must be finite"):
+        estimator.estimate(np.ones(3), np.full((3, 3), np.nan))
+
+
 @given(contacts=grasps)
 def test_whole_planned_ellipsoid_satisfies_the_constraints(contacts):
     try:

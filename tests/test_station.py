@@ -58,6 +58,12 @@ def test_station_builds_with_named_subsystems_and_ports(name):
                        ("force_planner.margin", 1), ("admittance_controller.hand_desired_state", 32),
                        ("admittance_controller.hand_actuation", 16)]:
         assert diagram.GetOutputPort(port).size() == size, port
+    # The estimate's prior is the plan.
+    estimator = diagram.GetSubsystemByName("force_estimator")
+    planner = diagram.GetSubsystemByName("force_planner")
+    prior = (estimator, estimator.get_prior_forces_input_port().get_index())
+    plan = (planner, planner.get_desired_forces_output_port().get_index())
+    assert diagram.connection_map()[prior] == plan
     # The default context, and a random one, start at the grasp: each finger's skin on its
     # contact point; the hand's desired positions there too, the arm's reference at q0.
     diagram_context = diagram.CreateDefaultContext()

@@ -57,6 +57,39 @@ def test_estimator_equals_the_geometry(method):
     assert update.get_vector(1).value()[0] == Status.OK
 
 
+def test_estimator_fills_in_the_unmeasured_parts_from_its_prior_input():
+    plan = plan_forces(grasp_in_world(), min_force=1.0)
+    prior = np.zeros((4, 3))
+    prior[:3] = plan.forces
+    readings = np.r_[plan.normal_forces, 0.7]  # exact readings of the plan; ring: no contact
+
+    def estimate(params, connect_prior=True, values=readings):
+        estimator = ForceEstimator(params=params, object_params=OBJECT)
+        context = estimator.CreateDefaultContext()
+        fix_contacts(estimator, context, with_readings=False)
+        estimator.get_finger_forces_input_port().FixValue(context, values)
+        if connect_prior:
+            estimator.get_prior_forces_input_port().FixValue(context, prior.ravel())
+        update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+        return update.get_vector(0).value().reshape(-1, 3)
+
+    # With the plan as prior, exact readings of the plan give back the plan ...
+    np.testing.assert_allclose(estimate(ForceEstimatorParams())[:3], plan.forces, atol=1e-9)
+    np.testing.assert_array_equal(estimate(ForceEstimatorParams())[3], 0.0)
+    # ... and other readings give the geometry's estimate with that prior.
+    np.testing.assert_allclose(
+        estimate(ForceEstimatorParams(), values=READINGS)[:3],
+        estimate_forces(grasp_in_world(), READINGS[:3], prior=plan.forces), atol=1e-12)
+    # prior "none", or no prior connected: the paper's eq. 5, which misses the plan.
+    paper = estimate_forces(grasp_in_world(), plan.normal_forces)
+    assert np.linalg.norm(paper - plan.forces) > 0.05
+    for forces in (estimate(ForceEstimatorParams(prior="none")),
+                   estimate(ForceEstimatorParams(), connect_prior=False)):
+        np.testing.assert_allclose(forces[:3], paper, atol=1e-12)
+    with pytest.raises(ValueError, match="ForceEstimatorParams.prior must be one of"):
+        ForceEstimator(params=ForceEstimatorParams(prior="planned"), object_params=OBJECT)
+
+
 def test_estimator_builds_its_linear_map_once_per_contact_configuration(monkeypatch):
     moved_P_O = P_O + [[0, 0, 0], [0, 0.002, 0.001], [0, 0, 0], [0, 0, 0]]
     moved_P, N = world(points=moved_P_O)

@@ -1,24 +1,35 @@
 """Contact force estimation from tactile normal-force readings (paper III-B).
 
-Every estimator here is affine in the readings m (one per finger, [N]):
-f_est = K m + b, with K and b fixed by the contact configuration. `LinearEstimator`
-precomputes them; `estimate_forces` is the one-call convenience. Every estimate lies
-on the FE-plane, so it balances gravity exactly (A^T f_est = -g).
+Every estimator here is affine in the readings m (one per finger, [N]) and in an
+optional prior force p (n, 3) [N]: f_est = K m + b + G p, with K, b and G fixed by the
+contact configuration. `LinearEstimator` precomputes them; `estimate_forces` is the
+one-call convenience. Every estimate lies on the FE-plane, so it balances gravity
+exactly (A^T f_est = -g).
+
+The prior fills in what the readings do not measure. A reading measures a finger's
+normal component only; eq. 5 takes the unmeasured parts (the fingers' tangential
+forces, the extrinsic contacts' whole forces) to be zero, which pulls the estimate
+toward the equilibrium with the least tangential force: exact readings of a planned
+force give back a different force, and a controller that drives that estimate to the
+plan settles away from it. With the plan as the prior, those parts are the plan's, so
+exact readings of the plan give back the plan. p = 0 is the paper's estimator.
 
 Methods:
-- "projection" (paper eq. 5): the orthogonal projection of the purely normal force
-  pattern f_m = N_f m onto the FE-plane, f_est = B B^T (f_m - f0) + f0. Extrinsic
-  contacts, which have no reading, enter f_m as zero. Biased even with a perfect
-  sensor: the normal components of f_est are not m.
+- "projection" (paper eq. 5): the orthogonal projection of the force pattern
+  f_m = N_f m + Q p onto the FE-plane, f_est = B B^T (f_m - f0) + f0, where Q p keeps
+  the prior's unmeasured parts (its tangential part at each finger, Q_i = I - n_i n_i^T,
+  and its whole force at each extrinsic contact). With p = 0 (the paper), extrinsic
+  contacts enter f_m as zero, and the estimate is biased even with a perfect sensor:
+  the normal components of f_est are not m.
 - "normal_consistent": the FE-plane force whose normal components best match m,
   least squares on N_f^T f = m over f = B x + f0; what the normals cannot see (the
   null space of E^T, E = B^T N_f) is set by a vanishing ridge regulariser, i.e. the
-  least-norm x. With 3 fingers and no extrinsic contact, E is square and exact
-  readings give back the true force.
+  least-norm x (with a prior, the prior's x there). With 3 fingers and no extrinsic
+  contact, E is square and exact readings give back the true force.
 - "extrinsic_qp" (paper Problem 2 / eq. 7, convex reading): over the FE-plane,
-      minimise  sum_fingers ||f_i - m_i n_i||^2 + w * sum_extrinsic ||f_j||^2
+      minimise  sum_fingers ||f_i - m_i n_i - Q_i p_i||^2 + w * sum_extrinsic ||f_j - p_j||^2
       subject to  A^T f = -g,
-  solved in closed form, x = (B^T W B)^-1 B^T W (N_f m - f0), W = diag(1 on finger
+  solved in closed form, x = (B^T W B)^-1 B^T W (f_m - f0), W = diag(1 on finger
   blocks, w on extrinsic blocks), w = `extrinsic_weight` > 0. It is exactly
   "projection" when there is no extrinsic contact (or w = 1). The regulariser is
   needed: internal forces between extrinsic contacts are unobservable.
@@ -45,16 +56,18 @@ _RIDGE = 1e-12
 
 @dc.dataclass(frozen=True, eq=False)
 class LinearEstimator:
-    """f_est = K m + b for one contact configuration.
+    """f_est = K m + b + G p for one contact configuration.
 
     Attributes:
-        K: (3n, n_fingers) [dimensionless]. b: (3n,) [N].
+        K: (3n, n_fingers) [dimensionless]. b: (3n,) [N]. G: (3n, 3n) [dimensionless],
+        the map of the prior p (the module docstring).
     """
 
     contacts: ContactSet
     method: str
     K: np.ndarray
     b: np.ndarray
+    G: np.ndarray
 
     @classmethod
     def build(cls, contacts: ContactSet, method: str = "projection", *,
@@ -73,6 +86,9 @@ class LinearEstimator:
             E_T_pinv = (Vt.T * seen) @ U.T
             K = B @ E_T_pinv
             b = f0 - K @ (N_f.T @ f0)
+            # The unseen FE-coordinates from the prior: x_p = B^T (p - f0), and B^T f0 = 0
+            # (f0, the least-norm equilibrium, is orthogonal to the FE-plane's directions).
+            G = B @ (np.eye(B.shape[1]) - E_T_pinv @ E_T) @ B.T
         else:
             w = extrinsic_weight if method == "extrinsic_qp" else 1.0
             weights = np.repeat(np.where(contacts.is_finger, 1.0, w), 3)
@@ -80,10 +96,13 @@ class LinearEstimator:
             H_inv_BtW = np.linalg.solve(BtW @ B, BtW)
             K = B @ (H_inv_BtW @ N_f)
             b = f0 - B @ (H_inv_BtW @ f0)
-        return cls(contacts=contacts, method=method, K=K, b=b)
+            G = B @ H_inv_BtW @ _unmeasured(contacts)
+        return cls(contacts=contacts, method=method, K=K, b=b, G=G)
 
-    def estimate(self, measured) -> np.ndarray:
-        """Estimated contact forces (n, 3) [N] from the finger readings (n_fingers,) [N]."""
+    def estimate(self, measured, prior=None) -> np.ndarray:
+        """Estimated contact forces (n, 3) [N] from the finger readings (n_fingers,) [N]
+        and, optionally, a prior force at each contact (n, 3) [N] (e.g. the plan; None is
+        zero, the paper's estimator)."""
         # The checks of ContactSet.check_measured on Python floats (a few us less per
         # call than numpy's reductions on a tiny array); any doubt goes through it.
         try:
@@ -94,11 +113,28 @@ class LinearEstimator:
         if (values is None or m.shape != self.K.shape[1:] or not min(values, default=0.0) >= 0.0
                 or not max(values, default=0.0) <= MAX_FORCE_N or math.isnan(sum(values))):
             m = self.contacts.check_measured(measured)  # raises the ValueError
-        return (self.K @ m + self.b).reshape(-1, 3)
+        forces = self.K @ m + self.b
+        if prior is not None:
+            p = np.asarray(prior, dtype=float)
+            if p.shape != (self.contacts.num_contacts, 3) or not np.all(np.isfinite(p)):
+                raise ValueError(f"prior must be finite forces of shape "
+                                 f"({self.contacts.num_contacts}, 3) [N], got {prior!r}")
+            forces = forces + self.G @ p.reshape(-1)
+        return forces.reshape(-1, 3)
+
+
+def _unmeasured(contacts: ContactSet) -> np.ndarray:
+    """Q (3n, 3n): the parts of a force pattern no reading measures, I - n_i n_i^T at
+    each finger (its tangential part) and I at each extrinsic contact."""
+    Q = np.eye(3 * contacts.num_contacts)
+    for i in contacts.finger_indices:
+        n_i = contacts.normals[i] / np.linalg.norm(contacts.normals[i])
+        Q[3 * i:3 * i + 3, 3 * i:3 * i + 3] -= np.outer(n_i, n_i)
+    return Q
 
 
 def estimate_forces(contacts: ContactSet, measured, method: str = "projection", *,
-                    extrinsic_weight: float = 1.0) -> np.ndarray:
+                    extrinsic_weight: float = 1.0, prior=None) -> np.ndarray:
     """Estimated contact forces (n, 3) [N] on the object, in the contacts' frame.
 
     Args:
@@ -108,10 +144,12 @@ def estimate_forces(contacts: ContactSet, measured, method: str = "projection", 
         method: "projection" (paper eq. 5), "normal_consistent" or "extrinsic_qp";
             see the module docstring.
         extrinsic_weight: w of "extrinsic_qp".
+        prior: (n, 3) forces [N] for what the readings do not measure (the module
+            docstring); None: zero (the paper's).
     """
     contacts.check_measured(measured)
     return LinearEstimator.build(contacts, method, extrinsic_weight=extrinsic_weight).estimate(
-        measured)
+        measured, prior)
 
 
 class EstimatorCache:

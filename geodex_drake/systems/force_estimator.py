@@ -14,6 +14,7 @@ from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, ch
                                          touching_fingers)
 
 ESTIMATOR_METHODS = METHODS + ("raw",)
+PRIORS = ("plan", "none")
 
 
 @dc.dataclass
@@ -21,10 +22,14 @@ class ForceEstimatorParams:
     """method: "projection" (paper eq. 5), "normal_consistent", "extrinsic_qp" (paper
     Problem 2) or "raw" (the readings along the measured normals, f_i = m_i n_i, with
     no equilibrium: the baseline). extrinsic_weight: w of "extrinsic_qp".
-    period [s]: the update period. fingers: the fingers of the grasp."""
+    prior: what fills in the parts no reading measures (geometry.estimation): "plan",
+    the prior_forces_W input (the planned forces; the station connects them), or
+    "none", zero (the paper's eq. 5, biased away from the plan: README "The closed
+    loop"). period [s]: the update period. fingers: the fingers of the grasp."""
 
     method: str = "projection"
     extrinsic_weight: float = 1.0
+    prior: str = "plan"
     period: float = 0.01
     fingers: list[str] = dc.field(default_factory=lambda: list(FINGERS))
 
@@ -41,6 +46,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
         - in_contact
         - X_WO
         - saturated (optional)
+        - prior_forces_W (optional)
         - extrinsic_points_W (when num_extrinsic > 0)
         - extrinsic_normals_W (when num_extrinsic > 0)
         output_ports:
@@ -58,6 +64,9 @@ class ForceEstimator(ContactInputs, LeafSystem):
         in simulation), which places its COM.
     saturated: (4,) 1 where a fingertip's reading is saturated (TactileSensorModel's
         `saturated`), else 0. Optional: unconnected, no finger is saturated.
+    prior_forces_W: (3 (4 + num_extrinsic),) forces ON the object in W [N], laid out as
+        estimated_forces_W (the planner's desired_forces_W), for what the readings do not
+        measure (params.prior "plan"). Optional: unconnected, or with prior "none", zero.
     extrinsic_points_W, extrinsic_normals_W: (3 num_extrinsic,) contacts with the
         environment (no sensor), e.g. the pivot on the table [m], normals into the object.
     estimated_forces_W: (3 (4 + num_extrinsic),) the estimated force ON the object at each
@@ -102,6 +111,9 @@ class ForceEstimator(ContactInputs, LeafSystem):
         if params.method not in ESTIMATOR_METHODS:
             raise ValueError(f"ForceEstimatorParams.method must be one of {ESTIMATOR_METHODS}, "
                              f"got {params.method!r}")
+        if params.prior not in PRIORS:
+            raise ValueError(f"ForceEstimatorParams.prior must be one of {PRIORS}, got "
+                             f"{params.prior!r}")
         check_positive("ForceEstimatorParams", period=params.period,
                        extrinsic_weight=params.extrinsic_weight)
         object_params.check()
@@ -117,6 +129,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
         self._declare_contact_inputs(int(num_extrinsic))
 
         self._saturated = self.DeclareVectorInputPort("saturated", n)
+        self._prior = self.DeclareVectorInputPort("prior_forces_W", 3 * (n + self._num_extrinsic))
 
         self._forces_state = self.DeclareDiscreteState(3 * (n + self._num_extrinsic))
         self._status_state = self.DeclareDiscreteState(
@@ -139,6 +152,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
     # Port getters (and the contact inputs' from ContactInputs).
     def get_finger_forces_input_port(self): return self._finger_forces
     def get_saturated_input_port(self): return self._saturated
+    def get_prior_forces_input_port(self): return self._prior
     def get_estimated_forces_output_port(self): return self._forces_output
     def get_status_output_port(self): return self._status_output
     def get_saturated_fingers_output_port(self): return self._saturated_output
@@ -178,9 +192,17 @@ class ForceEstimator(ContactInputs, LeafSystem):
             estimator = self._estimators.estimator(contacts)
         except DegenerateContactsError:
             return raw, Status.DEGENERATE, raw_observable
-        forces = estimator.estimate(readings[touching])
+        forces = estimator.estimate(readings[touching], self._prior_forces(context, touching))
         return (scatter_forces(forces, touching, self._num_extrinsic), ok,
                 _finger_projector(estimator.K[:3 * len(touching)], touching))
+
+    def _prior_forces(self, context, touching):
+        """The prior at the touching fingers, then the extrinsic contacts, (k + E, 3) [N];
+        None without one."""
+        if self._params.prior == "none" or not self._prior.HasValue(context):
+            return None
+        prior = np.reshape(self._prior.Eval(context), (-1, 3))
+        return np.concatenate([prior[touching], prior[len(FINGERS):]])
 
     def finger_flags(self, context) -> tuple[np.ndarray, np.ndarray]:
         """The flags from the inputs now: (saturated_fingers, missing_fingers), (4,) each."""
