@@ -63,8 +63,9 @@ wrench_grasp:
   # error (at 0.5 N a finger let go in the load change of the lift: README "Closed loop").
   planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0, replan_distance: 0.02, replan_angle: 0.5}
   # A stiff hand, a documented deviation from the real hand's p <= 3 N*m/rad (README
-  # "Closed loop", the sweep of p): at p 3 the wrench turned 4-22 deg in the hand at the
-  # lift, at p 50 under 1 deg in 7 of 8 trials. The admittance stiffness K scales with it.
+  # "Closed loop", the sweep of p): at p 3 the wrench turned 5.5-13 deg in the hand at the
+  # lift, at p 20 under 1 deg in 5 of 8 trials, at p 50 in 7 of 8. The admittance stiffness
+  # K scales with it.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
   camera_position: [0.85, 0.45, 0.35]
