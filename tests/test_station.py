@@ -150,18 +150,26 @@ def test_hand_gains_override_the_models_joint_pd():
 
 def _hand_command_motion(feedback):
     """How far the admittance controller moved the hand's commanded positions in 0.5 s of
-    the sphere pinch [rad], and its largest feed-forward torque then [N*m]."""
+    the sphere pinch [rad], and its largest feed-forward torque over that time [N*m] (at
+    every 10 ms: a single instant can fall where one fingertip's contact flickers off, and
+    the feed-forward waits for two)."""
     scenario = LoadScenario(scenario_name="sphere_pinch",
                             overrides={"duration": 0.5, "feedback": feedback})
     station = MakeStation(scenario)
     simulator = Simulator(station)
     context = simulator.get_mutable_context()
+    # A seeded sensor: a default context's random sources take Drake's per-instance default
+    # seeds, which depend on how many sources the process made before (test order).
+    station.SetRandomContext(context, RandomGenerator(0))
     controller = station.GetSubsystemByName("admittance_controller")
     q0 = controller.desired_positions(controller.GetMyContextFromRoot(context))
-    simulator.AdvanceTo(0.5)
+    torque = 0.0
+    for t in np.arange(1, 51) * 0.01:
+        simulator.AdvanceTo(t)
+        tau = station.GetOutputPort("admittance_controller.hand_actuation").Eval(context)
+        torque = max(torque, float(np.max(np.abs(tau))))
     q = controller.desired_positions(controller.GetMyContextFromRoot(context))
-    tau = station.GetOutputPort("admittance_controller.hand_actuation").Eval(context)
-    return np.max(np.abs(q - q0)), np.max(np.abs(tau))
+    return float(np.max(np.abs(q - q0))), torque
 
 
 def test_feedback_none_holds_the_grasp_positions_and_reports_no_fed_back_error():
