@@ -233,11 +233,10 @@ screwdriver_pivot:
             max_rotation: null, max_displacement: 1.0, max_angle_rms: 7.0, max_pivot_slip: 0.01}
   object_params: {mass: 0.3, com: [0.1674, 0, 0], finger_friction: 0.6, extrinsic_friction: 0.6}
   estimator: {method: extrinsic_qp}
-  # A 90% ellipsoid (confidence 0.9) instead of the paper's 1 sigma, which holds 39% of
-  # Gaussian reading errors for 2 fingers: at 1 sigma trials 2 and 3 of 10 fell at the end
-  # of the turn, trial 3 with its pinch at 0.87-0.89 of its friction cone just before
-  # (README, the pivots).
-  planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0, confidence: 0.9}
+  # The paper's 1 sigma ellipsoid. A 90% one (--set planner.confidence=0.9) held 10 of 10
+  # trials with the estimate and 10 of 10 with raw readings, against 8 and 5 at 1 sigma: the
+  # margin rescues the baseline too, so the comparison keeps the paper's (README, the pivots).
+  planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0}
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 10.0, stiffness: 500.0}
   camera_position: [0.85, 0.45, 0.35]
