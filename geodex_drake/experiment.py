@@ -7,6 +7,7 @@
 import dataclasses as dc
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -26,11 +27,72 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
                 "estimated": "force_estimator.estimated_forces_W",
                 "raw": "raw_forces.estimated_forces_W",
                 "true": "tactile_sensor.true_contact_forces_W",
+                "normals": "tactile_sensor.contact_normals_W",
                 "in_contact": "tactile_sensor.in_contact",
                 "taxel_forces": "tactile_sensor.taxel_forces",
                 "planner_status": "force_planner.status",
                 "estimator_status": "force_estimator.status",
                 "positions": "plant.state"}
+_STILL = 1e-6  # [m] flange offsets closer than this are the same place
+
+
+class Phase(NamedTuple):
+    """A stretch of a run that the scenario's motion makes: its name, start and end [s]."""
+
+    name: str
+    start: float
+    end: float
+
+
+def ScenarioPhases(scenario: Scenario) -> list[Phase]:
+    """The phases of a run of `scenario`, in time order, from 0 to scenario.duration (a
+    phase past the duration is cut off or left out).
+
+    A pivot: "grasp" until pivot.times[0], "turn" until pivot.times[1], then "hold".
+    Otherwise each interval of arm_motion.times is named by how the flange moves in it:
+    "lift" (up), "put down" (down), "move" (any other motion); still, "grasp" at the
+    start's height before any lift, "hold lifted" above it, "on table" at it after a lift
+    (the hand keeps its grasp: nothing releases the object). Before the first time and
+    after the last one the flange is still. Neighbours with the same name are merged, so
+    a scenario without arm motion is one "grasp" phase.
+    """
+    end = float(scenario.duration)
+    if scenario.pivot is not None:
+        start, stop = scenario.pivot.times
+        marks = [("grasp", 0.0), ("turn", start), ("hold", stop)]
+    else:
+        times = [float(t) for t in scenario.arm_motion.times]
+        offsets = np.asarray(scenario.arm_motion.offsets, dtype=float)
+        marks, lifted = [], False
+
+        def still(offset):
+            height = offset[2] - offsets[0][2]
+            if height > _STILL:
+                return "hold lifted"
+            return "on table" if lifted else "grasp"
+
+        marks.append((still(offsets[0]), 0.0))
+        for t, a, b in zip(times, offsets, offsets[1:]):
+            rise = b[2] - a[2]
+            if np.linalg.norm(b - a) <= _STILL:
+                name = still(a)
+            elif abs(rise) > _STILL and abs(rise) >= np.linalg.norm((b - a)[:2]):
+                name = "lift" if rise > 0 else "put down"
+                lifted = lifted or rise > 0
+            else:
+                name = "move"
+            marks.append((name, t))
+        marks.append((still(offsets[-1]), times[-1]))
+    phases = []
+    for (name, start), (_, stop) in zip(marks, [*marks[1:], ("", end)]):
+        start, stop = min(start, end), min(stop, end)
+        if stop <= start:
+            continue
+        if phases and phases[-1].name == name:
+            phases[-1] = phases[-1]._replace(end=stop)
+        else:
+            phases.append(Phase(name, start, stop))
+    return phases
 
 
 @dc.dataclass
@@ -44,7 +106,12 @@ class ExperimentResult:
     object_angle_reference_deg: (K,) for the pivoting scenarios, else None.
     planner_status, estimator_status: (K,) Status values. in_contact: (K, 4) bool, the
     fingertip reads a force (tactile_sensor.in_contact). taxel_forces: (K, 4, 42) the
-    taxel readings [N]. metrics: see `grasp_metrics`.
+    taxel readings [N]. normals: (K, 4, 3) the sensed unit contact normal per fingertip in
+    W, into the object (tactile_sensor.contact_normals_W: the pad normal where the
+    fingertip reads nothing); None for results built without it. phases: the scenario's
+    phases (ScenarioPhases). force_error_window: (start, end) [s], the samples the force
+    errors are averaged over (metrics.convergence_time to metrics.lift_end), or None.
+    metrics: see `grasp_metrics`.
     """
 
     scenario: str
@@ -66,6 +133,9 @@ class ExperimentResult:
     taxel_forces: np.ndarray = None
     object_angle_deg: np.ndarray = None
     object_angle_reference_deg: np.ndarray = None
+    normals: np.ndarray = None
+    phases: list = dc.field(default_factory=list)
+    force_error_window: tuple | None = None
     wall_time_s: float = 0.0
     metrics: dict = dc.field(default_factory=dict)
 
@@ -113,9 +183,10 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
         meshcat.StopRecording()
         meshcat.PublishRecording()
         if html:
-            from geodex_drake.visualization import WriteStaticHtml
-            WriteStaticHtml(meshcat, html, camera_position=scenario.camera_position,
-                            camera_target=scenario.camera_target)
+            from geodex_drake.visualization import ScenarioCamera, WriteStaticHtml
+            camera_position, camera_target = ScenarioCamera(scenario, station)
+            WriteStaticHtml(meshcat, html, camera_position=camera_position,
+                            camera_target=camera_target)
     data = {name: log.FindLog(context) for name, log in logs.items()}
     result = _make_result(scenario, station.GetSubsystemByName("plant"), data, wall)
     result.metrics = grasp_metrics(result, scenario)
@@ -175,6 +246,8 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         estimator_status=data["estimator_status"].data()[0],
         in_contact=data["in_contact"].data().T > 0.5,
         taxel_forces=data["taxel_forces"].data().T.reshape(k, len(FINGERS), -1),
+        normals=forces("normals"), phases=ScenarioPhases(scenario),
+        force_error_window=(scenario.metrics.convergence_time, scenario.metrics.lift_end),
         wall_time_s=wall)
 
 
@@ -202,10 +275,14 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
         in the same window [m];
     lift_m: how far the object rose with the flange (its highest point in the window
         minus its height at hold_start) [m];
-    success: every grasp finger touches the object at the end of that window (still
-        grasped; a grasp that never touched, or let go, fails), rotation <= max_rotation
-        (if judged), displacement <= max_displacement, and the object followed at least
-        min_lift_fraction of the lift (not dropped)."""
+    judged: the run lasts to the end of the windows (scenario.duration >=
+        metrics.lift_end); a shorter run has only part of them to go by, and is not judged;
+    success: judged, and every grasp finger touches the object at the end of that window
+        (still grasped; a grasp that never touched, or let go, fails), rotation <=
+        max_rotation (if judged), displacement <= max_displacement, and the object
+        followed at least min_lift_fraction of the lift (not dropped); for a pivot, judged
+        and pivot_metrics' success. A run that is not judged is no success (False; the
+        summary shows it as n/a, MetricText)."""
     spec = scenario.metrics
     t = result.times
     fingers = [FINGERS.index(f) for f in result.fingers]
@@ -249,6 +326,8 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
                "lift_m": lift, "success": bool(still and lifted)}
     if scenario.pivot is not None:
         metrics.update(pivot_metrics(result, scenario))
+    judged = scenario.duration >= spec.lift_end
+    metrics.update(judged=judged, success=judged and metrics["success"])
     return metrics
 
 
@@ -270,25 +349,44 @@ def pivot_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
                             and (spec.max_pivot_slip is None or slip <= spec.max_pivot_slip))}
 
 
-_SUMMARY_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
-                 ("force error, fed back [N]", "force_error_N", lambda v: f"{v:.3f}"),
-                 ("force error, true [N]", "force_error_true_N", lambda v: f"{v:.3f}"),
-                 ("object rotation [deg]", "object_rotation_deg", lambda v: f"{v:.2f}"),
-                 ("object displacement [mm]", "object_displacement_m",
-                  lambda v: f"{1000 * v:.1f}"),
-                 ("lift [cm]", "lift_m", lambda v: f"{100 * v:.1f}"),
-                 ("angle RMS error [deg]", "angle_rms_deg", lambda v: f"{v:.2f}"),
-                 ("final angle error [deg]", "final_angle_error_deg", lambda v: f"{v:.2f}"),
-                 ("pivot slip [mm]", "pivot_slip_m", lambda v: f"{1000 * v:.1f}")]
+# The metrics as the summaries show them: (label with its unit, key, how a value reads).
+METRIC_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
+               ("force error, fed back [N]", "force_error_N", lambda v: f"{v:.3f}"),
+               ("force error, true [N]", "force_error_true_N", lambda v: f"{v:.3f}"),
+               ("object rotation [deg]", "object_rotation_deg", lambda v: f"{v:.2f}"),
+               ("object displacement [mm]", "object_displacement_m",
+                lambda v: f"{1000 * v:.1f}"),
+               ("lift [cm]", "lift_m", lambda v: f"{100 * v:.1f}"),
+               ("angle RMS error [deg]", "angle_rms_deg", lambda v: f"{v:.2f}"),
+               ("final angle error [deg]", "final_angle_error_deg", lambda v: f"{v:.2f}"),
+               ("pivot slip [mm]", "pivot_slip_m", lambda v: f"{1000 * v:.1f}")]
+_FORMATS = {key: fmt for _, key, fmt in METRIC_ROWS}
+NOT_JUDGED = "n/a (run ends before the judged window)"
+
+
+def MetricText(metrics: dict, key: str) -> str:
+    """How the summaries show metrics[key] (METRIC_ROWS): "n/a" where it was not judged
+    (None, e.g. the force error without contact), and the success of a run that is not
+    judged (metrics["judged"] False: too short) as NOT_JUDGED rather than "no"."""
+    value = metrics[key]
+    if key == "success" and metrics.get("judged", True) is False:
+        return NOT_JUDGED
+    if value is None:
+        return "n/a"
+    return _FORMATS[key](value)
+
+
+def MetricRows(metrics: dict) -> list[tuple[str, str]]:
+    """(label, MetricText) of each metric in `metrics` that METRIC_ROWS shows, in its order."""
+    return [(label, MetricText(metrics, key)) for label, key, _ in METRIC_ROWS if key in metrics]
 
 
 def FormatSummary(results) -> str:
-    """A table with one column per run (e.g. estimated and raw feedback side by side); a
-    figure that could not be judged (None, e.g. the force error without contact) is n/a."""
+    """A table with one column per run (e.g. estimated and raw feedback side by side), the
+    metrics as MetricText shows them (n/a where not judged)."""
     header = ["", *[f"{r.feedback} (seed {r.seed})" for r in results]]
-    rows = [[label, *["n/a" if r.metrics[key] is None else fmt(r.metrics[key])
-                      for r in results]]
-            for label, key, fmt in _SUMMARY_ROWS if all(key in r.metrics for r in results)]
+    rows = [[label, *[MetricText(r.metrics, key) for r in results]]
+            for label, key, _ in METRIC_ROWS if all(key in r.metrics for r in results)]
     rows.append(["real time factor", *[f"{r.record()['real_time_factor']:.2f}" for r in results]])
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     lines = [f"{results[0].scenario}:"]

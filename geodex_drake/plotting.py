@@ -1,16 +1,43 @@
-"""Force traces and object angles of an experiment as a PNG, like the GeoDEx paper's figures.
+"""The force traces of a run as one figure, in the style of the GeoDEx paper's Fig. 8 and 12.
 
-PlotForceTraces draws, for each finger of the grasp, the desired force, the force that was fed
-back to the admittance controller (the estimate or the raw readings, whichever the run used)
-and the true contact force over time (paper Fig. 8 and 12), and for the pivoting scenarios the
-object's angle with its reference (Fig. 9, 16, 17).
+    figure = ForceTracesFigure(result)          # a matplotlib Figure, to inspect or show
+    PlotForceTraces(result, "wrench.png")       # the same, written as a PNG
 
-What a force trace shows: the component of each force along the planned force direction,
-f(t) . d(t), with d(t) = f_des(t) / |f_des(t)| the unit direction of the finger's plan at t,
-held from the last plan while there is none (and taken from the first plan before it). The
-desired trace is then |f_des|, and the fed-back and true traces say how much of the planned
-squeeze each one puts on the object. A finger that is never planned gets magnitudes |f|
-instead (and says so in its label). Forces are those ON the object, in W [N].
+One row per finger of the grasp and two columns: the normal force f . n [N] and the
+tangential force |f - (f . n) n| [N] of the desired, estimated, raw and true forces (all four,
+forces ON the object in W). n is the finger's sensed contact normal, into the object
+(ExperimentResult.normals, tactile_sensor.contact_normals_W), held from the last sample at
+which the fingertip sensed a contact (in_contact; the first such sample's before it); a result
+without normals (or a finger that never sensed one) takes the planned direction
+f_des / |f_des| instead, held likewise, and its axis label says so. The raw force is the
+reading along the sensed normal, so its tangential part is zero by construction ("raw
+(normal only)"): the tangential column shows what the raw baseline cannot see. The signal
+fed back to the admittance controller is drawn thicker and labelled "fed back".
+
+The scenario's phases (ExperimentResult.phases, experiment.ScenarioPhases) are shaded, with
+their names at the top, and the force error's window (ExperimentResult.force_error_window) is
+a dotted box. The pivots add the object's angle and its reference below (paper Fig. 9, 16,
+17). The title names the scenario, the feedback, the seed and the outcome; the box below
+lists the metrics as `geodex-drake run` prints them (experiment.MetricRows).
+
+What the traces show, as read from wrench_grasp and cube_pivot runs (seed 0). A grasp's plan
+is made when its fingers first touch (0.06 s in wrench_grasp) and made again only when the
+sensed contacts move by more than planner.replan_distance (2 cm there) or turn by more than
+replan_angle: the lift moves them that far, so the desired forces step once partway through it
+(3.4 s; with raw feedback also at 6.6 and 7.0 s, in the put down). The step is the plan for
+the contacts as they are then, in both columns (up to 0.35 N normal and 0.45 N tangential);
+the lift does not change the load a grasp is planned for (its planner does not model the
+table). The true forces do feel the table, which carries part of the weight before the lift:
+with the estimate fed back, the index and middle fingers' true tangential forces average 0.2
+and 0.6 N there against a plan of 1.1 and 0.95 N, and 1.2 and 1.3 N against 1.3 and 1.4 N
+while lifted (so a grasp's force errors are judged once lifted); after the put down the middle
+finger's falls to 0.2 N again. The normal forces' spike at 7 s is the wrench landing. A
+pivot's plan is precomputed along the turn and changes smoothly. A step in both columns with
+no change of the force itself is the sensed normal's: in wrench_grasp the index finger's
+normal turns by 6 deg at 0.72 s and its planned force, unchanged, moves from the tangential
+into the normal column. The raw force's tangential part is zero up to the estimator's
+one-update lag behind the sensor (10 ms: the raw force is the reading along the previous sample's
+normal), which shows as spikes where the sensed normal jumps.
 
 matplotlib draws off-screen (a Figure on the Agg canvas; pyplot and its global state are not
 used), so no display is needed.
@@ -18,7 +45,6 @@ used), so no display is needed.
 
 from __future__ import annotations
 
-import math
 import textwrap
 from pathlib import Path
 
@@ -30,27 +56,57 @@ from geodex_drake.systems.common import FEEDBACK
 # The same colours as the Meshcat arrows (systems.force_visualizer.ARROW_STYLES).
 COLORS = {"desired": (0.10, 0.60, 0.20), "estimated": (0.15, 0.35, 0.95),
           "raw": (0.80, 0.10, 0.80), "true": (0.05, 0.05, 0.05)}
+SIGNALS = ("desired", "estimated", "raw", "true")  # the traces, in drawing order
 _PLANNED = 1e-6  # [N] a desired force above this is a plan
+_SENSED = 0.5  # a sensed normal shorter than this is none (a unit normal, or zero)
+_PHASE_SHADES = (0.06, 0.16)  # the phases' grey, alternating [alpha]
+_ANGLE_COLOR = (0.85, 0.35, 0.0)
+_ROW = 1.6  # [in] the height of a finger's row
 
 
-def PlannedDirections(desired) -> tuple[np.ndarray, bool]:
-    """The unit planned-force direction of one finger at each time and whether it was ever
-    planned: desired (K, 3) [N] -> ((K, 3), bool). Where there is no plan the last plan's
-    direction is held (the first plan's before it); zeros if there was never a plan."""
-    desired = np.asarray(desired, dtype=float)
-    norms = np.linalg.norm(desired, axis=1)
-    planned = norms > _PLANNED
-    if not planned.any():
-        return np.zeros_like(desired), False
-    index = np.where(planned, np.arange(len(desired)), -1)
-    index = np.maximum.accumulate(index)          # the last plan at or before k
-    index[index < 0] = np.argmax(planned)         # before the first plan: the first plan
-    return desired[index] / norms[index, None], True
+def HeldDirections(vectors, valid) -> np.ndarray | None:
+    """Unit directions of (K, 3) `vectors` where `valid` (K,) holds, carried over the
+    samples where it does not: the last valid one's, and the first valid one's before it.
+    None if no sample is valid."""
+    vectors = np.asarray(vectors, dtype=float)
+    valid = np.asarray(valid, dtype=bool) & (np.linalg.norm(vectors, axis=1) > 0)
+    if not valid.any():
+        return None
+    index = np.where(valid, np.arange(len(vectors)), -1)
+    index = np.maximum.accumulate(index)          # the last valid sample at or before k
+    index[index < 0] = np.argmax(valid)           # before the first: the first
+    held = vectors[index]
+    return held / np.linalg.norm(held, axis=1, keepdims=True)
 
 
-def ForceAlongPlan(forces, directions) -> np.ndarray:
-    """f(t) . d(t) for (K, 3) forces and (K, 3) directions [N]."""
-    return np.einsum("ki,ki->k", np.asarray(forces, dtype=float), directions)
+def FingerNormals(result, finger: str) -> tuple[np.ndarray | None, str | None]:
+    """The direction n (K, 3) that `finger`'s forces are split along and where it comes
+    from: ("sensed") result.normals held where the fingertip senses no contact (not
+    result.in_contact, when the result has it, or a normal of length < 0.5); ("planned")
+    else result.desired's direction, held where there is no plan; (None, None) if the
+    finger has neither."""
+    row = FINGERS.index(finger)
+    normals = getattr(result, "normals", None)
+    if normals is not None:
+        normals = np.asarray(normals, dtype=float)[:, row]
+        sensed = np.linalg.norm(normals, axis=1) > _SENSED
+        in_contact = getattr(result, "in_contact", None)
+        if in_contact is not None:
+            sensed &= np.asarray(in_contact, dtype=bool)[:, row]
+        held = HeldDirections(normals, sensed)
+        if held is not None:
+            return held, "sensed"
+    desired = np.asarray(result.desired, dtype=float)[:, row]
+    held = HeldDirections(desired, np.linalg.norm(desired, axis=1) > _PLANNED)
+    return (held, "planned") if held is not None else (None, None)
+
+
+def NormalTangential(forces, normals) -> tuple[np.ndarray, np.ndarray]:
+    """(f . n, |f - (f . n) n|) [N] of (K, 3) forces along (K, 3) unit normals."""
+    forces = np.asarray(forces, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    normal = np.einsum("ki,ki->k", forces, normals)
+    return normal, np.linalg.norm(forces - normal[:, None] * normals, axis=1)
 
 
 def _check_result(result, fingers):
@@ -58,105 +114,224 @@ def _check_result(result, fingers):
     if times.ndim != 1 or len(times) < 1:
         raise ValueError(f"result.times must be a (K,) array with K >= 1, got shape "
                          f"{times.shape}")
-    arrays = {}
-    for name in ("desired", "estimated", "raw", "true"):
-        value = np.asarray(getattr(result, name), dtype=float)
-        if value.shape != (len(times), len(FINGERS), 3):
-            raise ValueError(f"result.{name} must have shape ({len(times)}, {len(FINGERS)}, 3) "
-                             f"(time, finger, xyz), got {value.shape}")
-        arrays[name] = value
+    shape = (len(times), len(FINGERS), 3)
+    for name in (*SIGNALS, "normals"):
+        value = getattr(result, name, None)
+        if value is None and name == "normals":
+            continue
+        value = np.asarray(value, dtype=float)
+        if value.shape != shape:
+            raise ValueError(f"result.{name} must have shape {shape} (time, finger, xyz), "
+                             f"got {value.shape}")
+    in_contact = getattr(result, "in_contact", None)
+    if in_contact is not None and np.shape(in_contact) != shape[:2]:
+        raise ValueError(f"result.in_contact must have shape {shape[:2]} (time, finger), got "
+                         f"{np.shape(in_contact)}")
     if result.feedback not in FEEDBACK:
         raise ValueError(f"result.feedback must be one of {FEEDBACK}, got {result.feedback!r}")
     fingers = (check_fingers(result.fingers, name="result.fingers") if fingers is None
                else check_fingers(fingers))
-    angles = {}
     for name in ("object_angle_deg", "object_angle_reference_deg"):
         value = getattr(result, name, None)
-        if value is not None:
-            value = np.asarray(value, dtype=float)
-            if value.shape != times.shape:
-                raise ValueError(f"result.{name} must have shape {times.shape}, got "
-                                 f"{value.shape}")
-        angles[name] = value
-    return times, arrays, fingers, angles
+        if value is not None and np.shape(value) != times.shape:
+            raise ValueError(f"result.{name} must have shape {times.shape}, got "
+                             f"{np.shape(value)}")
+    phases = list(getattr(result, "phases", None) or [])
+    for i, phase in enumerate(phases):
+        if not (len(phase) == 3 and isinstance(phase[0], str) and phase[1] <= phase[2]):
+            raise ValueError(f"result.phases[{i}] must be (name, start, end) with start <= "
+                             f"end [s], got {phase!r}")
+    window = getattr(result, "force_error_window", None)
+    if window is not None and not (len(window) == 2 and window[0] <= window[1]):
+        raise ValueError(f"result.force_error_window must be (start, end) with start <= end "
+                         f"[s], got {window!r}")
+    return times, fingers, phases, window
 
 
-def _format_metric(name, value) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        return f"{name} {'yes' if value else 'no'}"
-    if isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value):
-        return f"{name} {value:.3g}"
-    return f"{name} {value}"
+def _label(signal, feedback) -> str:
+    text = "raw (normal only)" if signal == "raw" else signal
+    return f"{text}, fed back" if signal == feedback else text
 
 
-def PlotForceTraces(result, filename, *, fingers=None, dpi: int = 110) -> Path:
-    """Writes the force traces (and the object angle, when the result has one) as a PNG.
+def _shade_phases(axis, phases):
+    for i, (name, start, end) in enumerate(phases):
+        span = axis.axvspan(start, end, color="0.5", alpha=_PHASE_SHADES[i % 2], linewidth=0,
+                            zorder=0)
+        span.set_gid(f"phase:{name}")
+
+
+def _name_phases(axis, phases):
+    """The phases' names above `axis`, centred on each (a tick-less top axis); the names of
+    phases shorter than a fifth of the run on one line per word."""
+    top = axis.secondary_xaxis("top")
+    span = phases[-1][2] - phases[0][1]
+    top.set_xticks([(start + end) / 2 for _, start, end in phases],
+                   [name.replace(" ", "\n") if end - start < 0.2 * span else name
+                    for name, start, end in phases])
+    top.tick_params(length=0, labelsize="small", pad=2)
+    top.set_gid("phase names")
+    return top
+
+
+def _summary_text(rows, window, width: int = 24) -> str:
+    """The metrics box: a heading, then "label  value" per row, a long value wrapped."""
+    indent = max(len(label) for label, _ in rows) + 2
+    heading = ("metrics" if window is None
+               else f"metrics (force errors over {window[0]:g}-{window[1]:g} s)")
+    lines = [heading]
+    for label, value in rows:
+        parts = textwrap.wrap(value, width) or [""]
+        lines.append(f"{label.ljust(indent)}{parts[0]}")
+        lines += [" " * indent + part for part in parts[1:]]
+    return "\n".join(lines)
+
+
+def ForceTracesFigure(result, *, fingers=None, dpi: int = 100):
+    """The figure of the module docstring, a matplotlib Figure (Agg, no pyplot).
 
     Args:
         result: an ExperimentResult, or any object with its attributes: scenario (str),
-            feedback ("estimated" or "raw"), seed (int), fingers (list of finger names),
-            success (bool), times (K,) [s]; desired, estimated, raw, true: (K, 4, 3) forces ON
-            the object per finger (thumb, index, middle, ring) in W [N]; object_angle_deg and
-            object_angle_reference_deg: (K,) [deg] or None; metrics: dict of numbers/bools.
-        filename: the PNG to write (its folder must exist).
-        fingers: the fingers to plot (default: result.fingers), drawn in finger order.
+            feedback (FEEDBACK), seed (int), fingers (list of finger names), success
+            (bool), times (K,) [s]; desired, estimated, raw, true: (K, 4, 3) forces ON the
+            object per finger (thumb, index, middle, ring) in W [N]; optionally normals
+            (K, 4, 3) and in_contact (K, 4), phases [(name, start, end)] [s],
+            force_error_window (start, end) [s], object_angle_deg and
+            object_angle_reference_deg (K,) [deg] (a pivot) and metrics (a dict, see
+            experiment.grasp_metrics); missing or None ones are left out.
+        fingers: the fingers to draw (default: result.fingers), in finger order.
 
-    Returns the path written. One subplot per finger: desired, fed back (labelled "estimated
-    (fed back)" or "raw (fed back)") and true, as components along the planned direction
-    (module docstring); then the object angle and its reference [deg] if present. The title
-    names the scenario, the feedback, the seed and the outcome; the metrics are listed below.
+    Raises ValueError naming a field of the wrong shape or value.
     """
     from matplotlib.figure import Figure
+
+    from geodex_drake.experiment import MetricRows
+
+    times, fingers, phases, window = _check_result(result, fingers)
+    angle = getattr(result, "object_angle_deg", None)
+    metrics = getattr(result, "metrics", None) or {}
+    summary = MetricRows(metrics)
+    text = _summary_text(summary, window) if summary else ""
+    info = 0.25 + 0.16 * max(4, text.count("\n") + 1)  # [in] the legend's and metrics' row
+    heights = [_ROW] * len(fingers) + ([1.15 * _ROW] if angle is not None else []) + [info]
+    figure = Figure(figsize=(9.0, sum(heights) + 0.5), dpi=dpi, layout="constrained")
+    grid = figure.add_gridspec(len(heights), 2, height_ratios=heights)
+    rows, sources = [], set()
+    for i, finger in enumerate(fingers):
+        left = figure.add_subplot(grid[i, 0], sharex=rows[0][0] if rows else None)
+        pair = (left, figure.add_subplot(grid[i, 1], sharex=left))
+        sources.add(_draw_finger(pair, result, finger, times, phases, window))
+        rows.append(pair)
+    split = ("n: the sensed contact normal" if sources == {"sensed"}
+             else "n: the sensed contact normal, else the plan's direction")
+    rows[0][0].set_title(f"normal force f·n ({split})", fontsize="medium")
+    rows[0][1].set_title("tangential force |f − (f·n) n|", fontsize="medium")
+    if phases:
+        for axis in rows[0]:
+            _name_phases(axis, phases)
+    bottom = list(rows[-1])  # the last finger's row and the angle keep their time axes
+    if angle is not None:
+        bottom.append(figure.add_subplot(grid[len(fingers), :], sharex=rows[0][0]))
+        _draw_angle(bottom[-1], result, times, phases)
+    for pair in rows:
+        for axis in pair:
+            axis.tick_params(labelbottom=axis in bottom)
+    for axis in bottom:
+        axis.set_xlabel("time [s]")
+    rows[0][0].set_xlim(times[0], times[-1])
+    _draw_key(figure.add_subplot(grid[-1, 0]), rows[0][0], phases)
+    summary_axis = figure.add_subplot(grid[-1, 1])
+    summary_axis.axis("off")
+    if text:
+        summary_axis.text(0.0, 1.0, text, transform=summary_axis.transAxes, va="top",
+                          ha="left", family="monospace", fontsize="small", gid="summary",
+                          bbox={"boxstyle": "round,pad=0.4", "facecolor": "0.97",
+                                "edgecolor": "0.7"})
+    if metrics.get("judged", True) is False:
+        outcome = ("not judged (too short)" if window is None
+                   else f"not judged (ends before {window[1]:g} s)")
+    else:
+        outcome = "success" if result.success else "failure"
+    figure.suptitle(f"{result.scenario}: feedback {result.feedback}, seed {result.seed}, "
+                    f"{outcome}")
+    return figure
+
+
+def _draw_finger(pair, result, finger, times, phases, window) -> str | None:
+    """One finger's row: its normal and tangential forces on the axes `pair`; returns where
+    its normal came from (FingerNormals)."""
+    row = FINGERS.index(finger)
+    normals, source = FingerNormals(result, finger)
+    for signal in SIGNALS:
+        forces = np.asarray(getattr(result, signal), dtype=float)[:, row]
+        if normals is None:  # no direction to split along: all of it is "tangential"
+            parts = (np.zeros(len(times)), np.linalg.norm(forces, axis=1))
+        else:
+            parts = NormalTangential(forces, normals)
+        # The fed-back signal thick; the plan dashed on top of it (they overlap where the
+        # loop tracks the plan).
+        style = ({"linewidth": 2.4, "zorder": 3} if signal == result.feedback
+                 else {"linewidth": 1.3, "linestyle": "--", "zorder": 4}
+                 if signal == "desired" else {"linewidth": 0.9, "zorder": 2})
+        for axis, values in zip(pair, parts):
+            axis.plot(times, values, color=COLORS[signal],
+                      label=_label(signal, result.feedback), **style)
+    along = {"sensed": "", "planned": " (n: plan)", None: " (no normal)"}[source]
+    pair[0].set_ylabel(f"{finger}{along}\nnormal force [N]")
+    pair[1].set_ylabel("tangential force [N]")
+    pair[1].yaxis.tick_right()  # the columns' scales on the outer sides
+    pair[1].yaxis.set_label_position("right")
+    for axis in pair:
+        _shade_phases(axis, phases)
+        if window is not None and window[0] < times[-1]:
+            box = axis.axvspan(*window, fill=False, edgecolor="0.25", linestyle=":",
+                               linewidth=1.2, zorder=1, label="force error window")
+            box.set_gid("force error window")
+        axis.grid(True, alpha=0.3)
+        axis.set_ylim(bottom=min(0.0, axis.get_ylim()[0]))
+    return source
+
+
+def _draw_angle(axis, result, times, phases):
+    """A pivot's object angle and its reference [deg]."""
+    _shade_phases(axis, phases)
+    axis.plot(times, result.object_angle_deg, color=_ANGLE_COLOR, linewidth=1.6,
+              label="object angle")
+    reference = getattr(result, "object_angle_reference_deg", None)
+    if reference is not None:
+        axis.plot(times, reference, color="0.3", linestyle="--", linewidth=1.2,
+                  label="reference")
+    axis.set_ylabel("object angle [deg]")
+    axis.grid(True, alpha=0.3)
+    axis.legend(loc="best", fontsize="small")
+
+
+def _draw_key(axis, traced, phases):
+    """The traces' legend (those of the axes `traced`) on the empty axes `axis`."""
+    from matplotlib.patches import Patch
+
+    axis.axis("off")
+    handles, labels = traced.get_legend_handles_labels()
+    if phases:
+        handles.append(Patch(color="0.5", alpha=_PHASE_SHADES[1], linewidth=0))
+        labels.append("phases")
+    axis.legend(handles, labels, loc="upper left", ncols=2, fontsize="small", frameon=False,
+                borderaxespad=0.0)
+
+
+def PlotForceTraces(result, filename, *, fingers=None, dpi: int = 100) -> Path:
+    """Writes ForceTracesFigure(result, fingers=fingers) as a PNG at `dpi` (in 128 colours:
+    about 60 KB for wrench_grasp); returns the path written. Raises FileNotFoundError if the
+    file's folder does not exist, and ValueError naming a bad field of `result`."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image  # matplotlib's own dependency
 
     path = Path(filename)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"plot: folder {path.parent} does not exist")
-    times, arrays, fingers, angles = _check_result(result, fingers)
-    angle = angles["object_angle_deg"]
-    reference = angles["object_angle_reference_deg"]
-    rows = len(fingers) + (angle is not None)
-    metrics = getattr(result, "metrics", None) or {}
-    footer = "; ".join(_format_metric(k, v) for k, v in metrics.items())
-    footer_lines = textwrap.wrap(footer, 110) if footer else []
-
-    figure = Figure(figsize=(8.0, 1.9 * rows + 1.0 + 0.18 * len(footer_lines)), dpi=dpi,
-                    layout="constrained")
-    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    feedback = result.feedback
-    for axis, finger in zip(axes, fingers):
-        row = FINGERS.index(finger)
-        directions, planned = PlannedDirections(arrays["desired"][:, row])
-        if planned:
-            def value(name):
-                return ForceAlongPlan(arrays[name][:, row], directions)
-            ylabel = f"{finger}\nalong plan [N]"
-        else:
-            def value(name):
-                return np.linalg.norm(arrays[name][:, row], axis=1)
-            ylabel = f"{finger}\n|f| [N] (no plan)"
-        axis.plot(times, value("desired"), color=COLORS["desired"], linestyle="--",
-                  linewidth=1.8, label="desired")
-        shown = feedback if feedback != "none" else "estimated"
-        axis.plot(times, value(shown), color=COLORS[shown], linewidth=1.4,
-                  label=f"{shown} ({'fed back' if feedback != 'none' else 'not fed back'})")
-        axis.plot(times, value("true"), color=COLORS["true"], linewidth=1.0, alpha=0.8,
-                  label="true")
-        axis.set_ylabel(ylabel)
-        axis.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize="small", ncols=3)
-    if angle is not None:
-        axis = axes[-1]
-        axis.plot(times, angle, color=(0.85, 0.35, 0.0), linewidth=1.4, label="object angle")
-        if reference is not None:
-            axis.plot(times, reference, color="0.3", linestyle="--", linewidth=1.2,
-                      label="reference")
-        axis.set_ylabel("object angle\n[deg]")
-        axis.grid(True, alpha=0.3)
-        axis.legend(loc="best", fontsize="small")
-    axes[-1].set_xlabel("time [s]")
-    outcome = "success" if result.success else "failure"
-    figure.suptitle(f"{result.scenario}: feedback {feedback}, seed {result.seed}, {outcome}")
-    if footer_lines:
-        figure.supxlabel("\n".join(footer_lines), fontsize="small", color="0.3")
-    figure.savefig(path, format="png")
+    canvas = FigureCanvasAgg(ForceTracesFigure(result, fingers=fingers, dpi=dpi))
+    canvas.draw()
+    image = Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba())
+    # A palette of 128 colours draws these lines alike at a third of the file size.
+    image.convert("RGB").quantize(colors=128, dither=Image.Dither.NONE).save(
+        path, format="png", optimize=True)
     return path

@@ -1,13 +1,16 @@
 """A run's metrics from synthetic logs (no simulation): the force error is measured where the
-grasp touches, and is missing (None, n/a), not 0 N, when it never does."""
+grasp touches, and is missing (None, n/a), not 0 N, when it never does; a run too short for
+its windows is not judged. And the phases of the scenarios."""
 
+import dataclasses as dc
 import json
 
 import numpy as np
 import pytest
 
 from geodex_drake import trials
-from geodex_drake.experiment import ExperimentResult, FormatSummary, grasp_metrics
+from geodex_drake.experiment import (NOT_JUDGED, ExperimentResult, FormatSummary, MetricRows,
+                                     MetricText, Phase, ScenarioPhases, grasp_metrics)
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.report import table_iii_rows
 from geodex_drake.scenario import LoadScenario
@@ -87,3 +90,51 @@ def test_without_contact_in_the_window_the_force_error_is_missing_not_zero():
     (row,) = table_iii_rows([document])
     assert (row["force error, successes [N]"], row["force error, failures [N]"]) == (
         "0.500 (1)", "n/a")
+
+
+def test_a_run_that_ends_before_its_windows_is_not_judged():
+    held = result(touching=contact())
+    judged = grasp_metrics(held, SCENARIO)
+    assert judged["judged"] and judged["success"]
+    # A run whose duration (1.5 s) ends before lift_end (2 s; judged by the scenario's
+    # duration, so the same logs serve): the figures are measured over what there is, but
+    # the run is no success, shown as n/a.
+    short = dc.replace(SCENARIO, duration=1.5)
+    held.metrics = grasp_metrics(held, short)
+    assert held.metrics["judged"] is False and held.metrics["success"] is False
+    assert held.metrics["force_error_N"] == pytest.approx(0.5)
+    assert held.record()["judged"] is False and held.record()["success"] is False
+    assert MetricText(held.metrics, "success") == NOT_JUDGED
+    (line,) = [line for line in FormatSummary([held]).splitlines() if line.startswith("success")]
+    assert line.split(None, 1)[1].strip() == NOT_JUDGED
+    # A judged failure still reads "no".
+    dropped = grasp_metrics(result(touching=contact(until=1.5)), SCENARIO)
+    assert MetricText(dropped, "success") == "no" and not dropped["success"]
+
+
+def test_metric_rows_label_the_metrics_with_units_and_n_a():
+    metrics = {"success": True, "judged": True, "force_error_N": 0.0312,
+               "force_error_true_N": None, "object_displacement_m": 0.0025, "lift_m": 0.0499,
+               "angle_rms_deg": 0.397}
+    assert MetricRows(metrics) == [
+        ("success", "yes"), ("force error, fed back [N]", "0.031"),
+        ("force error, true [N]", "n/a"), ("object displacement [mm]", "2.5"),
+        ("lift [cm]", "5.0"), ("angle RMS error [deg]", "0.40")]
+
+
+def test_the_phases_of_a_lift_and_of_a_pivot():
+    wrench = LoadScenario(scenario_name="wrench_grasp")   # arm_motion times [0, 3, 4, 6, 7]
+    assert ScenarioPhases(wrench) == [Phase("grasp", 0.0, 3.0), Phase("lift", 3.0, 4.0),
+                                      Phase("hold lifted", 4.0, 6.0), Phase("put down", 6.0, 7.0),
+                                      Phase("on table", 7.0, 8.0)]
+    assert ScenarioPhases(dc.replace(wrench, duration=3.5)) == [Phase("grasp", 0.0, 3.0),
+                                                                Phase("lift", 3.0, 3.5)]
+    cube = LoadScenario(scenario_name="cube_pivot")       # pivot.times [2, 8], duration 10
+    assert ScenarioPhases(cube) == [Phase("grasp", 0.0, 2.0), Phase("turn", 2.0, 8.0),
+                                    Phase("hold", 8.0, 10.0)]
+    assert ScenarioPhases(LoadScenario(scenario_name="sphere_pinch")) == [
+        Phase("grasp", 0.0, 5.0)]                          # no arm motion
+    sideways = LoadScenario(scenario_name="wrench_grasp", overrides={"arm_motion": {
+        "times": [1.0, 2.0, 2.5], "offsets": [[0, 0, 0], [0.03, 0, 0.01], [0.03, 0, 0.01]]}})
+    assert ScenarioPhases(sideways) == [Phase("grasp", 0.0, 1.0), Phase("move", 1.0, 2.0),
+                                        Phase("hold lifted", 2.0, 8.0)]
