@@ -68,8 +68,6 @@ wrench_grasp:
   # K scales with it.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
-  camera_position: [0.85, 0.45, 0.35]
-  camera_target: [0.55, 0.0, 0.05]
 
 sphere_pinch:
   description: >-
@@ -111,8 +109,6 @@ sphere_pinch:
   # The stiff hand of wrench_grasp: at the model's p 3 the sphere moved 4.9 mm in the hand.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
-  camera_position: [0.8, 0.4, 0.3]
-  camera_target: [0.55, 0.0, 0.05]
 
 cylinder_grasp:
   description: >-
@@ -145,8 +141,6 @@ cylinder_grasp:
   # The stiff hand of wrench_grasp: at the model's p 3 the can turned 6.5 deg at the lift.
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 1.0, stiffness: 500.0}
-  camera_position: [0.9, 0.5, 0.4]
-  camera_target: [0.55, 0.0, 0.06]
 
 cube_pivot:
   description: >-
@@ -190,8 +184,6 @@ cube_pivot:
   planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0}
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 10.0, stiffness: 500.0}
-  camera_position: [0.85, 0.45, 0.35]
-  camera_target: [0.55, 0.0, 0.04]
 
 screwdriver_pivot:
   description: >-
@@ -239,5 +231,3 @@ screwdriver_pivot:
   planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0}
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 10.0, stiffness: 500.0}
-  camera_position: [0.85, 0.45, 0.35]
-  camera_target: [0.55, -0.0, 0.04]

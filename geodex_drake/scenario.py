@@ -256,8 +256,10 @@ class Scenario:
     admittance: AdmittanceParams = dc.field(default_factory=lambda: AdmittanceParams(fingers=[]))
     hand_gains: HandGains = dc.field(default_factory=HandGains)
     pivot: PivotSpec | None = None
-    camera_position: list[float] = dc.field(default_factory=lambda: [1.0, 0.6, 0.5])
-    camera_target: list[float] = dc.field(default_factory=lambda: [0.55, 0.0, 0.05])
+    # The recording's camera in W [m]; unset (null), visualization.ScenarioCamera derives it
+    # from the grasp: it looks at the contacts from their side, away from the hand.
+    camera_position: list[float] | None = None
+    camera_target: list[float] | None = None
     name: str = ""
 
     def check(self) -> None:
@@ -285,8 +287,9 @@ class Scenario:
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
-        _check_vector("camera_position", self.camera_position)
-        _check_vector("camera_target", self.camera_target)
+        for name in ("camera_position", "camera_target"):
+            if getattr(self, name) is not None:
+                _check_vector(f"{name} (or null)", getattr(self, name))
         for key in SYSTEMS_WITH_FINGERS:
             fingers = getattr(self, key).fingers
             if fingers and (len(fingers) != len(self.grasp.fingers)

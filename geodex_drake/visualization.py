@@ -8,16 +8,22 @@ on the fingertips.
     meshcat.StartRecording(frames_per_second=50)   # optional; 1 / publish_period
     simulator.AdvanceTo(T)
     meshcat.StopRecording(); meshcat.PublishRecording()
-    WriteStaticHtml(meshcat, "run.html", camera_position=..., camera_target=...)
+    camera_position, camera_target = ScenarioCamera(scenario, station)  # or FrameGrasp
+    WriteStaticHtml(meshcat, "run.html", camera_position=camera_position,
+                    camera_target=camera_target)
 
 The arrows and the taxels are drawn by geodex_drake.systems.force_visualizer.ForceVisualizer
-(its module docstring says what is drawn where, and how it is recorded).
+(its module docstring says what is drawn where, and how it is recorded). The page that
+WriteStaticHtml writes looks at the grasp from its contact side (FrameGrasp), plays the
+recording once from its start, and shows a colour key of the arrows and the taxels.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import html as html_text
 import ipaddress
+import math
 import sys
 from pathlib import Path
 
@@ -26,7 +32,11 @@ from pydrake.geometry import (Meshcat, MeshcatParams, MeshcatVisualizer, Meshcat
                               Role)
 
 from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.force_visualizer import ForceVisualizer, ForceVisualizerParams
+from geodex_drake.motion import HAND
+from geodex_drake.pivot import TurnAboutPivot
+from geodex_drake.systems.force_visualizer import (ARROW_STYLES, FORCE_KINDS, TAXEL_IDLE_RGBA,
+                                                   ForceVisualizer, ForceVisualizerParams,
+                                                   TaxelColors)
 
 
 def StartLocalMeshcat(host: str = "localhost") -> Meshcat:
@@ -99,17 +109,275 @@ def AddGeodexVisualization(builder, meshcat, plant, scene_graph, systems, *,
     return visualizer
 
 
-def WriteStaticHtml(meshcat, filename, *, camera_position, camera_target) -> Path:
-    """Points the camera from camera_position at camera_target (both in W [m]), writes
-    meshcat.StaticHtml() (self-contained: the scene and any published recording) to filename
-    and returns its path. Call meshcat.PublishRecording() first to include a recording."""
+MESHCAT_FOV = math.radians(75.0)  # the vertical field of view of Meshcat's default camera
+
+
+def FrameGrasp(contact_points_W, contact_normals_W, hand_position_W, *, swept_points_W=(),
+               blocked=None, elevation: float = math.radians(25.0), fill: float = 0.6,
+               margin: float = 0.04, fov: float = MESHCAT_FOV) -> tuple[np.ndarray, np.ndarray]:
+    """A camera that frames a grasp from its contact side: (camera_position, camera_target),
+    both in W [m], for WriteStaticHtml.
+
+    contact_points_W, contact_normals_W: (k, 3) the contacts and their normals into the
+        object. hand_position_W: (3,) a point of the hand's base, e.g. hand_root's origin.
+    swept_points_W: (m, 3) where the contacts go during the run (e.g. lifted), framed too.
+    blocked: None, or a function of a point p_W (3,) that is True where something hides
+        what is behind it (inside the object, the hand's links; not the fingertips).
+
+    target: the centre of the box round the contacts and the swept points. The camera looks
+    at it from `elevation` [rad] above the horizontal (W's z is up), from the azimuth chosen,
+    in 1 deg steps, by: the arrows show (the mean |n x u| over the normals n, for the view
+    direction u) at least 80% as long as from the best azimuth; of those, the fewest
+    contacts are hidden (the line of sight from 4 mm outside the contact to the camera
+    passes a point that `blocked`); of those, the arrows show within 5% of the longest; of
+    those, the one farthest from the hand (the least u . the direction to hand_position_W).
+    So it looks at the contact faces side on, not through the object, the palm or the
+    fingers. Distance: the sphere round the target through the farthest point, `margin`
+    [m] wider (the fingertips, the arrows), spans `fill` of the camera's vertical field of
+    view `fov` [rad].
+    """
+    points = np.reshape(np.asarray(contact_points_W, dtype=float), (-1, 3))
+    normals = np.reshape(np.asarray(contact_normals_W, dtype=float), (-1, 3))
+    swept = np.reshape(np.asarray(swept_points_W, dtype=float), (-1, 3))
+    if len(points) == 0 or len(normals) != len(points):
+        raise ValueError(f"FrameGrasp needs one normal per contact point, got {len(points)} "
+                         f"points and {len(normals)} normals")
+    lengths = np.linalg.norm(normals, axis=1)
+    if not np.all(np.isfinite(points)) or not np.all(lengths > 0):
+        raise ValueError("FrameGrasp: the contact points must be finite and the normals "
+                         "nonzero")
+    if not (0 < fill <= 1 and 0 < fov < math.pi and abs(elevation) < math.pi / 2
+            and margin >= 0):
+        raise ValueError(f"FrameGrasp: need 0 < fill <= 1, 0 < fov < pi, |elevation| < pi/2 "
+                         f"and margin >= 0, got {fill!r}, {fov!r}, {elevation!r}, {margin!r}")
+    normals = normals / lengths[:, None]
+    region = np.vstack([points, swept])
+    target = 0.5 * (region.min(axis=0) + region.max(axis=0))
+    radius = float(np.max(np.linalg.norm(region - target, axis=1))) + margin
+    distance = radius / math.tan(0.5 * fill * fov)
+
+    azimuths = np.radians(np.arange(360.0))
+    views = np.stack([math.cos(elevation) * np.cos(azimuths),
+                      math.cos(elevation) * np.sin(azimuths),
+                      np.full_like(azimuths, math.sin(elevation))], axis=1)  # (360, 3) unit
+    shown = np.mean(np.sqrt(np.clip(1.0 - (views @ normals.T) ** 2, 0.0, 1.0)), axis=1)
+    candidates = np.flatnonzero(shown >= 0.8 * shown.max())
+    if blocked is not None:
+        hidden = np.array([_hidden_contacts(points, normals, target + distance * views[i],
+                                            blocked) for i in candidates])
+        candidates = candidates[hidden == hidden.min()]
+    candidates = candidates[shown[candidates] >= 0.95 * shown[candidates].max()]
+    to_hand = np.asarray(hand_position_W, dtype=float) - target
+    to_hand = to_hand / max(np.linalg.norm(to_hand), 1e-9)
+    view = views[candidates[np.argmin(views[candidates] @ to_hand)]]
+    return target + distance * view, target
+
+
+def _hidden_contacts(points, normals, camera, blocked, *, step: float = 0.005) -> int:
+    """How many contacts the camera does not see: a point of the line of sight from 4 mm
+    outside the contact (against its normal) to the camera, `step` [m] apart, is blocked."""
+    count = 0
+    for p, n in zip(points, normals):
+        start = p - 0.004 * n
+        length = float(np.linalg.norm(camera - start))
+        samples = np.arange(step, length, step)[:, None] / length
+        if any(blocked(q) for q in start + samples * (camera - start)):
+            count += 1
+    return count
+
+
+def ScenarioCamera(scenario, station, context=None) -> tuple[np.ndarray, np.ndarray]:
+    """The recording's camera for `scenario` (camera_position, camera_target in W [m]).
+
+    scenario.camera_position and scenario.camera_target, where set, are used as given; the
+    rest comes from FrameGrasp: the grasp's contacts (grasp.contact_points and
+    contact_normals on the object), the hand's base (hand_root), where the contacts go
+    (shifted by each arm_motion offset, or turned from pivot.start_angle to end_angle) and
+    what hides them (the plant's proximity geometry but the grasp's fingertips). A pivot is
+    looked at halfway through its turn (the object turned by half of it, the hand as at
+    the start), so that neither end turns a contact away. A target given alone keeps the
+    derived view's offset from it.
+
+    station: the Diagram of MakeStation(scenario) (its subsystems "plant" and
+    "scene_graph"); context: its context at the grasp (default: a default context, which
+    MakeStation puts at the grasp; it is not changed).
+    """
+    plant = station.GetSubsystemByName("plant")
+    scene_graph = station.GetSubsystemByName("scene_graph")
+    context = station.CreateDefaultContext() if context is None else context.Clone()
+    plant_context = station.GetMutableSubsystemContext(plant, context)
+    body = plant.GetBodyByName(scenario.object)
+    X_WO = body.EvalPoseInWorld(plant_context)
+    p_OC = np.asarray(scenario.grasp.contact_points, dtype=float).reshape(-1, 3)
+    n_O = np.asarray(scenario.grasp.contact_normals, dtype=float).reshape(-1, 3)
+    hand = plant.GetFrameByName("hand_root", plant.GetModelInstanceByName(HAND))
+    p_WH = hand.CalcPoseInWorld(plant_context).translation()
+    if scenario.pivot is None:
+        p_WC = (X_WO @ p_OC.T).T
+        swept = [p_WC + offset for offset in np.asarray(scenario.arm_motion.offsets, dtype=float)]
+    else:
+        turn = scenario.pivot.end_angle - scenario.pivot.start_angle
+        swept = [(TurnAboutPivot(scenario.pivot, X_WO, turn) @ X_WO @ p_OC.T).T,
+                 (X_WO @ p_OC.T).T]
+        X_WO = TurnAboutPivot(scenario.pivot, X_WO, 0.5 * turn) @ X_WO
+        plant.SetFreeBodyPose(plant_context, body, X_WO)
+        p_WC = (X_WO @ p_OC.T).T
+    n_W = (X_WO.rotation().matrix() @ n_O.T).T
+    query = scene_graph.get_query_output_port().Eval(
+        station.GetSubsystemContext(scene_graph, context))
+    fingertips = {geometry for finger in scenario.grasp.fingers
+                  for geometry in plant.GetCollisionGeometriesForBody(
+                      plant.GetBodyByName(f"{finger}_tip"))}
+
+    def blocked(p_W) -> bool:
+        return any(d.id_G not in fingertips for d in query.ComputeSignedDistanceToPoint(p_W, 0.0))
+
+    position, target = FrameGrasp(p_WC, n_W, p_WH, swept_points_W=np.vstack(swept),
+                                  blocked=blocked)
+    if scenario.camera_target is not None:
+        position, target = position - target + scenario.camera_target, scenario.camera_target
+    if scenario.camera_position is not None:
+        position = scenario.camera_position
+    return np.asarray(position, dtype=float), np.asarray(target, dtype=float)
+
+
+def WriteStaticHtml(meshcat, filename, *, camera_position, camera_target, key: bool = True,
+                    params: ForceVisualizerParams | None = None) -> Path:
+    """Writes meshcat.StaticHtml() (self-contained: the scene and any published recording)
+    to filename and returns its path. Call meshcat.PublishRecording() first to include a
+    recording.
+
+    The camera looks from camera_position at camera_target (both in W [m]; e.g. from
+    ScenarioCamera or FrameGrasp; None for both keeps Meshcat's). The page plays the
+    recording once from its start, after its first frame is drawn (not looping; a frame
+    that takes long to draw advances the playback by at most 0.1 s, so a slow renderer plays
+    it slowly rather than skipping to the end), and then stays at its end (Meshcat's
+    Animations controls replay it). With `key`, a colour key of the ForceVisualizer's
+    arrows and taxels (as drawn with `params`, default ForceVisualizerParams()) and the
+    recording's time are shown at the top left, over the scene.
+    """
     path = Path(filename)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"html: folder {path.parent} does not exist")
-    meshcat.SetCameraPose(np.asarray(camera_position, dtype=float),
-                          np.asarray(camera_target, dtype=float))
-    path.write_text(meshcat.StaticHtml())
+    if (camera_position is None) != (camera_target is None):
+        raise ValueError("WriteStaticHtml: give both camera_position and camera_target, or "
+                         "neither")
+    if camera_position is not None:
+        meshcat.SetCameraPose(np.asarray(camera_position, dtype=float),
+                              np.asarray(camera_target, dtype=float))
+    text = _insert_after_viewer(meshcat.StaticHtml(), _PLAYBACK_SCRIPT, path)
+    if key:
+        at = text.index("<body>") + len("<body>")
+        text = text[:at] + ColorKeyHtml(params) + text[at:]
+    path.write_text(text)
     return path
+
+
+KEY_ID = "geodex-key"  # the colour key's element in the page
+TIME_ID = "geodex-time"  # its line with the recording's time: "t = 1.00 / 8.00 s"
+_KEY_LABELS = {"desired": "desired (planner)", "estimated": "estimated (estimator)",
+               "raw": "raw (readings on the normals)", "true": "true (simulation)"}
+
+
+def _css_rgba(rgba) -> str:
+    r, g, b, *a = rgba
+    return f"rgba({round(255 * r)}, {round(255 * g)}, {round(255 * b)}, {a[0] if a else 1.0:g})"
+
+
+def ColorKeyHtml(params: ForceVisualizerParams | None = None) -> str:
+    """The colour key of WriteStaticHtml's page: an HTML element (id KEY_ID) fixed at the
+    top left, naming each arrow colour (ARROW_STYLES) with the arrows' scale, the taxels'
+    heat scale (TaxelColors, 0 to max_taxel_force) and the idle grey, and the recording's
+    time (element TIME_ID, which the page's playback updates)."""
+    p = ForceVisualizerParams() if params is None else params
+    p.validate()
+    rows = []
+    for kind in FORCE_KINDS:
+        style = ARROW_STYLES[kind]
+        height = max(3, round(2000 * style.shaft_radius))  # [px] thick to thin, as drawn
+        rows.append(f'<div><span style="display:inline-block;width:34px;height:{height}px;'
+                    f'vertical-align:middle;margin-right:6px;background:'
+                    f'{_css_rgba((*style.rgba[:3], max(style.rgba[3], 0.6)))}"></span>'
+                    f'{html_text.escape(_KEY_LABELS[kind])}</div>')
+    colours = TaxelColors(p.taxel_levels)
+    stops = ", ".join(f"{_css_rgba(c)} {100 * i / len(colours):.1f}% "
+                      f"{100 * (i + 1) / len(colours):.1f}%" for i, c in enumerate(colours))
+    idle = (f'<span style="display:inline-block;width:9px;height:9px;border-radius:50%;'
+            f'vertical-align:middle;margin-right:6px;background:{_css_rgba(TAXEL_IDLE_RGBA)}">'
+            f'</span>')
+    return (
+        f'\n<div id="{KEY_ID}" style="position:fixed;left:8px;top:8px;z-index:100;'
+        f'padding:6px 9px;background:rgba(255,255,255,0.85);border-radius:4px;'
+        f'font:13px/1.45 sans-serif;color:#111;pointer-events:none">'
+        f'<div><b>Contact forces on the object</b> (1 N = {100 * p.force_scale:g} cm)</div>'
+        + "".join(rows) +
+        f'<div style="margin-top:4px"><b>Taxel reading</b></div>'
+        f'<div>0 <span style="display:inline-block;width:110px;height:10px;'
+        f'vertical-align:middle;background:linear-gradient(to right, {stops})"></span> '
+        f'{p.max_taxel_force:g} N</div>'
+        f'<div>{idle}no reading</div>'
+        f'<div id="{TIME_ID}" style="margin-top:4px">no recording</div></div>\n')
+
+
+_VIEWER_LINE = "var viewer = new MeshCat.Viewer("
+_PLAYBACK_END = "// geodex-drake: end of the playback script.\n"
+_PLAYBACK_SCRIPT = """
+  // geodex-drake: play the recording once from its start, once its first frame is drawn.
+  (function() {
+    const animator = viewer.animator;
+    const load = animator.load.bind(animator);
+    animator.load = function(animations, options) {
+      options = Object.assign({}, options || {});
+      const play = options.play !== false;
+      load(animations, Object.assign(options, {play: false, loopMode: 2200 /* LoopOnce */,
+                                               repetitions: 1, clampWhenFinished: true}));
+      // The scene at t = 0 (an action that was never played does not pose its object).
+      for (const action of this.actions) { action.play(); action.paused = true; }
+      this.seek(0);
+      this.display_progress(0);
+      if (play) {
+        requestAnimationFrame(() => requestAnimationFrame(() => {
+          for (const action of this.actions) { action.paused = false; }
+          this.play();
+        }));
+      }
+    };
+    // A frame that takes long to draw advances the playback by at most 0.1 s.
+    const clock = animator.clock;
+    const getDelta = clock.getDelta.bind(clock);
+    clock.getDelta = () => Math.min(getDelta(), 0.1);
+    // The key's time line follows the playback and the Animations controls.
+    function show(time) {
+      const label = document.getElementById("%s");
+      if (label) {
+        label.textContent = ("t = " + time.toFixed(2) + " / " + animator.duration.toFixed(2)
+                             + " s");
+      }
+    }
+    const display = animator.display_progress.bind(animator);
+    animator.display_progress = function(time) { display(time); show(time); };
+    const seek = animator.seek.bind(animator);
+    animator.seek = function(time) {
+      seek(time);
+      show(Math.max(0, Math.min(time, this.duration)));
+    };
+  })();
+  """ % TIME_ID + _PLAYBACK_END
+
+
+def _insert_after_viewer(text: str, script: str, name) -> str:
+    """text with script inserted where the Meshcat page's viewer exists and no recorded
+    command has played yet: after the playback script if the page has one, else right
+    after the line that creates the viewer."""
+    at = text.find(_PLAYBACK_END)
+    if at >= 0:
+        end = at + len(_PLAYBACK_END)
+    else:
+        at = text.find(_VIEWER_LINE)
+        if at < 0:
+            raise RuntimeError(f"{name} is not a Meshcat page (no MeshCat.Viewer)")
+        end = text.index("\n", at) + 1
+    return text[:end] + script + text[end:]
 
 
 _SEEK_SCRIPT = """
@@ -121,7 +389,9 @@ _SEEK_SCRIPT = """
       options = Object.assign({}, options || {}, {play: false});
       load(animations, options);
       for (const action of this.actions) { action.play(); action.paused = true; }
-      this.seek(Math.min(%(time)r, this.duration));
+      const time = Math.min(%(time)r, this.duration);
+      this.seek(time);
+      this.display_progress(time);  // (the time controls, and the key's time line if any)
     };
   })();
 """
@@ -143,9 +413,11 @@ def ScreenshotHtml(html_file, png_file, *, time: float | None = None, size=(1200
                    chromium: str | None = None, timeout: float = 120.0) -> Path:
     """Renders a Meshcat StaticHtml page with headless Chromium into png_file.
 
-    time: show the page's recording paused at this time [s] (clamped to its end); None shows
-        the page as it opens (a recording autoplays: software rendering then draws every
-        frame, slowly). The page is copied with a small script for this; html_file is kept.
+    time: show the page's recording paused at this time [s] (clamped to its end), with
+        WriteStaticHtml's colour key showing that time; None shows the page as it opens (a
+        page of WriteStaticHtml: its recording near the start, playing, as headless
+        Chromium draws only a few frames). The page is copied with a small script for
+        this; html_file is kept.
     Raises FileNotFoundError without Chromium and RuntimeError when it fails.
     """
     import subprocess
@@ -158,13 +430,9 @@ def ScreenshotHtml(html_file, png_file, *, time: float | None = None, size=(1200
     with tempfile.TemporaryDirectory() as scratch:
         page = html_file.resolve()
         if time is not None:
-            text = html_file.read_text()
-            # Right after the viewer is created, before the recorded commands play back.
-            at = text.find("var viewer = new MeshCat.Viewer(")
-            if at < 0:
-                raise RuntimeError(f"{html_file} is not a Meshcat page (no MeshCat.Viewer)")
-            end = text.index("\n", at) + 1
-            text = text[:end] + _SEEK_SCRIPT % {"time": float(time)} + text[end:]
+            # Before the recorded commands play back, and over WriteStaticHtml's playback.
+            text = _insert_after_viewer(html_file.read_text(),
+                                        _SEEK_SCRIPT % {"time": float(time)}, html_file)
             page = Path(scratch) / "page.html"
             page.write_text(text)
         command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",

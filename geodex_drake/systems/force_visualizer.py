@@ -12,15 +12,19 @@ Arrows (path ``/geodex/forces/<finger>/<kind>``), one per finger of the grasp an
 Each is the force ON the object, drawn as an arrow whose tip touches the object at the
 fingertip's centre of pressure (tactile_sensor contact_points_W) and which points along the
 force, i.e. it comes out of the finger and pushes on the object; its length is
-``force_scale`` [m/N] times the force, and it is hidden below ``min_force`` [N]. The shafts
-differ in radius so that coinciding forces stay distinguishable, and the arrows are drawn over
-everything else (``arrows_on_top``), as the fingertip and the object would hide most of them.
+``force_scale`` [m/N] times the force, and it is hidden below ``min_force`` [N]. The arrows
+are drawn over everything else (``arrows_on_top``), as the fingertip and the object would
+hide most of them, in the order of the table, each thinner than the one before
+(ArrowStyle.render_order): where forces coincide they show as concentric stripes, a green
+rim round a blue band round a magenta band round a black core.
 
 Taxels (path ``/geodex/taxels/<finger>/...``): every taxel of every fingertip is a grey dot
 on the skin (a point cloud per fingertip); a reading > 0 (tactile_sensor taxel_forces) shows a
 sphere coloured by the reading, from pale yellow (just above 0) to dark red
 (``max_taxel_force`` [N] or more), in ``taxel_levels`` steps, and a little larger the higher.
-The fingertips are posed from the plant's body poses.
+The taxels that read are the ones pressed against the object, between the skin and the
+object's surface, where no camera sees them: the coloured spheres are drawn over the scene
+(``taxels_on_top``; under the arrows). The fingertips are posed from the plant's body poses.
 
 Recording: every per-publish change goes through Meshcat.SetTransform / SetProperty with
 ``time_in_recording``, so it lands in Meshcat's animation when Meshcat is recording and
@@ -52,25 +56,29 @@ FORCE_KINDS = ("desired", "estimated", "raw", "true")
 
 @dc.dataclass(frozen=True)
 class ArrowStyle:
-    """rgba: colour and opacity; shaft_radius, head_radius, head_length [m]."""
+    """rgba: colour and opacity; shaft_radius, head_radius, head_length [m]; render_order:
+    with the arrows on top, the higher is drawn over the lower."""
 
     rgba: tuple
     shaft_radius: float
     head_radius: float
-    head_length: float = 0.006
+    head_length: float = 0.008
+    render_order: int = 1
 
 
+# From thick to thin, drawn in that order (see the module docstring).
 ARROW_STYLES = {
-    "desired": ArrowStyle((0.10, 0.75, 0.20, 0.45), 0.0030, 0.0055),
-    "estimated": ArrowStyle((0.15, 0.35, 0.95, 1.0), 0.0016, 0.0035),
-    "raw": ArrowStyle((0.85, 0.15, 0.85, 1.0), 0.0016, 0.0035),
-    "true": ArrowStyle((0.05, 0.05, 0.05, 1.0), 0.0008, 0.0022),
+    "desired": ArrowStyle((0.10, 0.75, 0.20, 0.5), 0.0040, 0.0070, render_order=2),
+    "estimated": ArrowStyle((0.15, 0.35, 0.95, 1.0), 0.0025, 0.0052, render_order=3),
+    "raw": ArrowStyle((0.85, 0.15, 0.85, 1.0), 0.0014, 0.0036, render_order=4),
+    "true": ArrowStyle((0.05, 0.05, 0.05, 1.0), 0.0006, 0.0022, render_order=5),
 }
+TAXEL_RENDER_ORDER = 1  # the lit taxels on top of the scene, under the arrows
 
 # Taxel colours for readings in (0, max_taxel_force]: pale yellow -> orange -> dark red.
 _HEAT = np.array([[1.00, 0.95, 0.45], [1.00, 0.75, 0.10], [0.95, 0.45, 0.00],
                   [0.80, 0.12, 0.00], [0.50, 0.00, 0.00]])
-_TAXEL_IDLE_RGBA = (0.55, 0.55, 0.60, 1.0)
+TAXEL_IDLE_RGBA = (0.55, 0.55, 0.60, 1.0)  # a taxel that reads nothing
 
 
 @dc.dataclass
@@ -85,16 +93,19 @@ class ForceVisualizerParams:
     taxel_radius: mean radius of a lit taxel's sphere [m]; idle dots are 0.8 times as wide.
     arrows_on_top: draw the arrows over everything else (no depth test), so that the
         fingertip and the object do not hide them.
+    taxels_on_top: draw the lit taxels over everything but the arrows, so that the object
+        they press on does not hide them.
     prefix: the Meshcat path everything is drawn under.
     """
 
     publish_period: float = 0.02
-    force_scale: float = 0.02
+    force_scale: float = 0.03
     min_force: float = 0.05
     max_taxel_force: float = 2.0
     taxel_levels: int = 5
     taxel_radius: float = 0.0022
     arrows_on_top: bool = True
+    taxels_on_top: bool = True
     prefix: str = "/geodex"
 
     def validate(self) -> None:
@@ -299,10 +310,15 @@ class ForceVisualizer(LeafSystem):
                                   Cylinder(style.shaft_radius, 1.0), rgba)
                 meshcat.SetTransform(f"{path}/shaft/cylinder", RigidTransform([0, 0, -0.5]))
                 if p.arrows_on_top:
+                    # All transparent, so that three.js draws them in one pass, sorted by
+                    # renderOrder (it draws every opaque object before any transparent one).
                     for part in ("head/cone", "shaft/cylinder"):
                         meshcat.SetProperty(f"{path}/{part}/<object>", "material.depthTest",
                                             False)
-                        meshcat.SetProperty(f"{path}/{part}/<object>", "renderOrder", 1.0)
+                        meshcat.SetProperty(f"{path}/{part}/<object>", "material.transparent",
+                                            True)
+                        meshcat.SetProperty(f"{path}/{part}/<object>", "renderOrder",
+                                            float(style.render_order))
                 self._mirror.visible(path, False, time)
         colours = TaxelColors(p.taxel_levels)
         # Taxel centres just outside the skin. Idle taxels are one grey point cloud per
@@ -315,13 +331,17 @@ class ForceVisualizer(LeafSystem):
                    for level in range(1, p.taxel_levels + 1)]
         for finger in self._sensor_fingers:
             meshcat.SetObject(f"{self._prefix}/taxels/{finger}/idle", idle,
-                              point_size=0.8 * p.taxel_radius, rgba=Rgba(*_TAXEL_IDLE_RGBA))
+                              point_size=0.8 * p.taxel_radius, rgba=Rgba(*TAXEL_IDLE_RGBA))
             for j, p_FTj in enumerate(p_FT):
                 meshcat.SetTransform(f"{self._prefix}/taxels/{finger}/{j}",
                                      RigidTransform(p_FTj))
                 for level in range(1, p.taxel_levels + 1):
                     path = self.taxel_path(finger, j, level)
                     meshcat.SetObject(path, spheres[level - 1], Rgba(*colours[level - 1], 1.0))
+                    if p.taxels_on_top:
+                        meshcat.SetProperty(f"{path}/<object>", "material.depthTest", False)
+                        meshcat.SetProperty(f"{path}/<object>", "renderOrder",
+                                            float(TAXEL_RENDER_ORDER))
                     self._mirror.visible(path, False, time)
         self._mirror.levels = np.zeros((len(self._sensor_fingers), self._layout.num_taxels),
                                        dtype=int)
