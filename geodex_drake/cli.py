@@ -6,6 +6,7 @@ Each subcommand is a module of geodex_drake.commands that defines
 
 import argparse
 import importlib
+import shlex
 import sys
 
 _SUBCOMMANDS = {
@@ -39,7 +40,9 @@ def main(argv=None) -> int:
         sub_parser = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(sub_parser)
         sub_parser.set_defaults(run=module.run, parser=sub_parser)
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.command_line = shlex.join(["geodex-drake", *argv])  # recorded by `trials`
     try:
         return int(args.run(args) or 0)
     except (ValueError, FileNotFoundError) as error:  # bad input: say what, no traceback

@@ -15,11 +15,16 @@ keeps a copy of the document as trials_SCENARIO.json and writes, for the trials 
   feedback signal, with the reference (Fig. 16, 17);
 and, with `planning` and `estimators`, two figures that need no trials:
 - table_ii.md / .csv: the planning benchmark (SOCP vs geometric) next to Table II;
-- estimators.png / estimators.csv: eq. 5 projection against the normal-consistent estimate,
-  the error against the true force on random grasps, by sensor noise.
+- estimators.png / .md / .csv: eq. 5 projection against the normal-consistent estimate,
+  the error against the true force on random grasps, by sensor noise;
+and last index.html, the folder in one page that opens offline (write_index): the
+commands that ran the trials (their documents' "command"), Table III, Table II and the
+estimator comparison when the folder has them, and every PNG of the folder inline.
 """
 
+import base64
 import csv
+import html
 import json
 from pathlib import Path
 
@@ -290,6 +295,101 @@ def WriteReport(document, out_dir, *, traces: bool = True, planning: bool = True
     if estimators:
         say("comparing the estimators on random grasps")
         rows = estimator_errors()
-        written += write_table(rows, out_dir, "estimators")[1:]
+        written += write_table(rows, out_dir, "estimators")
         written.append(plot_estimators(rows, out_dir / "estimators.png"))
+    if written:
+        written.append(write_index(out_dir))
     return written
+
+
+NOT_RECORDED = "command not recorded"
+_STYLE = """
+body { font-family: sans-serif; color: #222; max-width: 72em; margin: 2em auto; padding: 0 1em; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; }
+th { background: #eee; }
+td { font-variant-numeric: tabular-nums; }
+code { background: #f3f3f3; padding: 0.1em 0.3em; word-break: break-all; }
+figure { margin: 1em 0 2em; }
+img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { color: #555; font-size: 0.9em; }
+"""
+
+
+def _caption(name: str, labels) -> str:
+    """What a report PNG shows, from its file name (see the module docstring)."""
+    stem = Path(name).stem
+    if stem == "estimators":
+        return "the estimators against the true force on random grasps, by sensor noise"
+    if stem.startswith("angles_"):
+        return f"{stem[len('angles_'):]}: the object's angle, mean +- std over the trials"
+    if stem.startswith("traces_"):
+        rest = stem[len("traces_"):]
+        failure = rest.endswith("_failure")
+        rest = rest.removesuffix("_failure")
+        label = max((label for label in labels if rest.startswith(label + "_")),
+                    key=len, default=None)
+        if label is not None:
+            which = "the median failure" if failure else "the median trial"
+            return f"{label}, {rest[len(label) + 1:]} feedback: force traces of {which}"
+    return stem
+
+
+def _html_table(path) -> str:
+    with Path(path).open(newline="") as stream:
+        rows = list(csv.reader(stream))
+    if not rows:
+        return "<p>(empty)</p>"
+    head = "".join(f"<th>{html.escape(cell)}</th>" for cell in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in row) + "</tr>"
+                   for row in rows[1:])
+    return f"<table>\n<tr>{head}</tr>\n{body}\n</table>"
+
+
+def write_index(out_dir) -> Path:
+    """Writes out_dir/index.html, the report folder in one self-contained page: the command
+    of every trials document (trials_*.json; NOT_RECORDED for documents without one), the
+    tables from their CSV files (Table III, Table II, the estimators) when there, and every
+    PNG of the folder inline as a base64 data URI. Plain HTML and CSS: no script, no
+    reference to anything outside the file. Returns its path."""
+    out_dir = Path(out_dir)
+    documents = [json.loads(path.read_text()) for path in sorted(out_dir.glob("trials_*.json"))]
+    labels = [_label(document) for document in documents]
+    parts = ["<h1>geodex-drake report</h1>",
+             "<p>Made by <code>geodex-drake trials SCENARIO ... --report DIR</code> (every "
+             "trials run reported into this folder adds its rows to Table III); the tables "
+             "are also in the folder as Markdown and CSV, the figures as PNG.</p>",
+             "<h2>Commands</h2>"]
+    if documents:
+        parts.append("<ul>")
+        for document, label in zip(documents, labels):
+            command = document.get("command")
+            text = (f"<code>{html.escape(command)}</code>" if command
+                    else f"<em>{NOT_RECORDED}</em>")
+            parts.append(f"<li>{html.escape(label)} (trials_{html.escape(label)}.json, "
+                         f"seed {html.escape(str(document.get('seed')))}): {text}</li>")
+        parts.append("</ul>")
+    else:
+        parts.append("<p>No trials in this folder.</p>")
+    for name, title in (("table_iii", "Table III: success rates and force errors"),
+                        ("table_ii", "Table II: planning times, SOCP against geometric"),
+                        ("estimators", "Estimators: eq. 5 projection against the "
+                                       "normal-consistent estimate")):
+        path = out_dir / f"{name}.csv"
+        if path.is_file():
+            parts += [f"<h2>{html.escape(title)}</h2>", _html_table(path)]
+    figures = sorted(out_dir.glob("*.png"), key=lambda p: (p.name == "estimators.png", p.name))
+    if figures:
+        parts.append("<h2>Figures</h2>")
+    for path in figures:
+        data = base64.b64encode(path.read_bytes()).decode("ascii")
+        caption = html.escape(_caption(path.name, labels))
+        parts.append(f'<figure><img src="data:image/png;base64,{data}" '
+                     f'alt="{html.escape(path.name)}"><figcaption>{html.escape(path.name)}: '
+                     f'{caption}</figcaption></figure>')
+    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<title>geodex-drake report</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
+            + "\n".join(parts) + "\n</body>\n</html>\n")
+    index = out_dir / "index.html"
+    index.write_text(page, encoding="utf-8")
+    return index

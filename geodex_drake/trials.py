@@ -243,10 +243,11 @@ def _key(record) -> tuple:
     return (record["scenario"], record["feedback"], int(record["trial"]), int(record["seed"]))
 
 
-def _document(scenario_name, seed, overrides, records) -> dict:
+def _document(scenario_name, seed, overrides, records, command=None) -> dict:
     records = sorted(records, key=lambda r: (r["feedback"], r["trial"]))
     summary = summarize(records)
     return {"format": FORMAT, "scenario": scenario_name, "seed": seed, "overrides": overrides,
+            **({"command": command} if command is not None else {}),
             "feedback": {feedback: {**stats, "records": [r for r in records
                                                          if r["feedback"] == feedback]}
                          for feedback, stats in summary.items()}}
@@ -405,16 +406,20 @@ def _execute(pending, *, backend, workers, scheduler, on_record):
 
 def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed: int = 0,
                overrides=None, backend: str = "local", workers: int | None = None,
-               scheduler: str | None = None, json_path=None, progress: bool = True) -> dict:
+               scheduler: str | None = None, json_path=None, progress: bool = True,
+               command: str | None = None) -> dict:
     """Runs n trials per feedback signal of `scenario_name` (see the module docstring) and
-    returns the JSON document: {"format", "scenario", "seed", "overrides", "feedback":
-    {feedback: {n, successes, success_rate, ci_low, ci_high, force_error_N, records}}}.
+    returns the JSON document: {"format", "scenario", "seed", "overrides", "command" (if
+    given), "feedback": {feedback: {n, successes, success_rate, ci_low, ci_high,
+    force_error_N, records}}}.
 
     overrides: the run's scenario overrides (e.g. {"duration": 2.0}). backend: "local" or
     "dask"; workers: processes (default: the cores; for dask, the LocalCluster's workers,
     unused with `scheduler`, a dask scheduler's address). json_path: written after each
-    trial; if it exists, its trials are kept and not run again. Raises ValueError on bad
-    arguments."""
+    trial; if it exists, its trials are kept and not run again. command: the command line
+    that ran the trials (e.g. "geodex-drake trials wrench_grasp --n 10"), kept in the
+    document as "command" (the latest one, when a run resumes; the report shows it).
+    Raises ValueError on bad arguments."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if scheduler and backend != "dask":
@@ -436,7 +441,7 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
     def on_record(record):
         records.append(record)
         if json_path is not None:
-            _write_atomic(json_path, _document(scenario_name, seed, overrides, records))
+            _write_atomic(json_path, _document(scenario_name, seed, overrides, records, command))
         bar.add(record)
 
     try:
@@ -445,7 +450,7 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
                      scheduler=scheduler, on_record=on_record)
     finally:
         bar.close()
-    document = _document(scenario_name, seed, overrides, records)
+    document = _document(scenario_name, seed, overrides, records, command)
     if json_path is not None:
         _write_atomic(json_path, document)
     return document

@@ -1,13 +1,16 @@
 """The benchmark command runs and writes its JSON (its figures are not asserted:
-speed goals live in the benchmark, not in tests), and the time split finds every system."""
+speed goals live in the benchmark, not in tests), says what it is timing on stderr (not
+with --quiet), and the time split finds every system."""
 
+import io
 import json
 import subprocess
 import sys
 
 import pytest
 
-from geodex_drake.bench import system_callbacks
+from geodex_drake import bench, cli
+from geodex_drake.bench import ProgressLine, system_callbacks
 from geodex_drake.scenario import LoadScenario
 from geodex_drake.station import MakeStation
 
@@ -24,6 +27,65 @@ def test_bench_planning_writes_the_table_and_json(tmp_path):
         row = report["steps"][steps]
         assert row["socp_s"] > 0 and row["geometric_s"] > 0 and row["geometric_per_step_s"] > 0
     assert report["estimator_us"] > 0
+
+
+def test_bench_planning_says_each_case_on_stderr_and_quiet_silences_it(tmp_path, capsys):
+    """A line per case on stderr (off a terminal), the table on stdout, the same JSON keys
+    either way; --quiet: nothing on stderr."""
+    arguments = ["bench", "planning", "--steps", "3", "--repeats", "1", "--scaling-contacts",
+                 "2", "--scaling-steps"]  # none: a case of the scaling table, and no other
+    figures = {}
+    for quiet in (False, True):
+        out = tmp_path / f"bench_{quiet}.json"
+        assert cli.main(arguments + ["--json", str(out)] + (["--quiet"] if quiet else [])) == 0
+        captured = capsys.readouterr()
+        assert "Table II" in captured.out and f"wrote {out}" in captured.out
+        figures[quiet] = json.loads(out.read_text())
+        if quiet:
+            assert captured.err == ""
+            continue
+        lines = captured.err.splitlines()
+        assert [line.split(";")[0] for line in lines] == [
+            "[bench planning] case 1/3: Table II, 3 steps: 4 methods x 1 runs",
+            "[bench planning] case 2/3: scaling, 2 contacts, 300 steps: 2 methods x 1 runs",
+            "[bench planning] case 3/3: the estimator: timing eq. 5"], captured.err
+        assert all(line.endswith(" s") for line in lines)
+
+    def keys(tree):
+        return {k: keys(v) for k, v in tree.items()} if isinstance(tree, dict) else None
+
+    assert keys(figures[False]) == keys(figures[True])
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_line_on_a_terminal_and_in_a_log(monkeypatch):
+    """On a terminal one line redrawn in place (padded over a longer one); in a log a line
+    per stage, and within a stage one per HEARTBEAT_S at most; disabled, nothing."""
+    for stream, expected in ((_Terminal(), "\r[b] one: 1; 0 s\r[b] one: 22; 0 s"
+                                           "\r[b] two; 0 s    \n"),
+                             (io.StringIO(), "[b] one: 1; 0 s\n[b] two; 0 s\n")):
+        monkeypatch.setattr(sys, "stderr", stream)
+        say = ProgressLine("b")
+        say("one", "1")
+        say("one", "22")
+        say("two")
+        say.close()
+        assert stream.getvalue() == expected
+    log = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", log)
+    monkeypatch.setattr(bench, "HEARTBEAT_S", 0.0)
+    say = ProgressLine("b")
+    say("one", "1")
+    say("one", "2")
+    assert log.getvalue() == "[b] one: 1; 0 s\n[b] one: 2; 0 s\n"
+    say = ProgressLine("b", enabled=False)
+    say("three")
+    say.close()
+    assert log.getvalue().count("\n") == 2
 
 
 def test_bench_rejects_bad_arguments():
@@ -47,6 +109,11 @@ def test_bench_sim_reports_the_real_time_factor_and_the_split(tmp_path):
     assert report["taxels"] == 168
     assert 0 < report["taxels_read_at_once"] <= report["taxels_read"] <= 168
     assert "taxels that read:" in result.stdout
+    stages = [line for line in result.stderr.splitlines() if line.startswith("[bench sim")]
+    assert [line.split(";")[0] for line in stages] == [
+        "[bench sim sphere_pinch] run 1 of 2: timed",
+        "[bench sim sphere_pinch] run 2 of 2: profiled (slower)"], result.stderr
+    assert "t =  1.00 / 1.00 s" in result.stderr  # and the simulation's progress
     assert set(report["share"]) == {*system_callbacks(), "plant_and_rest"}
     for name in system_callbacks():
         assert report["share"][name] > 0, name  # its callback was found in the profile

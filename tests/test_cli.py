@@ -1,12 +1,15 @@
 """The geodex-drake command line: scenarios, run, and its errors."""
 
+import argparse
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 
 from geodex_drake import cli
+from geodex_drake.commands import run as run_command
 
 
 def geodex(*arguments, timeout=300):
@@ -27,8 +30,15 @@ def test_scenarios_lists_each_with_a_line():
 def test_run_prints_the_summary_side_by_side_and_writes_json(tmp_path):
     out = tmp_path / "run.json"
     result = geodex("run", "wrench_grasp", "--duration", "0.2", "--seed", "3", "--feedback",
-                    "estimated", "raw", "--set", "planner.min_force=0.8", "--json", str(out))
+                    "estimated", "raw", "--set", "planner.min_force=0.8", "--json", str(out),
+                    "--plot", str(tmp_path / "forces.png"))
     assert result.returncode == 0, result.stderr
+    # every file written, one line each, at the end; a plot per run, named by its feedback
+    assert result.stdout.endswith("".join(
+        f"wrote {tmp_path / name}\n"
+        for name in ("forces_estimated.png", "forces_raw.png", "run.json"))), result.stdout
+    assert sorted(path.name for path in tmp_path.iterdir()) == [
+        "forces_estimated.png", "forces_raw.png", "run.json"]
     assert "estimated (seed 3)" in result.stdout and "raw (seed 3)" in result.stdout
     assert "real time factor" in result.stdout
     assert "t =  0.20 / 0.20 s" in result.stderr  # the progress lines
@@ -59,6 +69,44 @@ def test_run_writes_the_recording_and_the_plot(tmp_path):
     assert result.returncode == 0, result.stderr
     assert html.stat().st_size > 100_000 and b"<html" in html.read_bytes()[:2000].lower()
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert result.stdout.endswith(f"wrote {html}\nwrote {png}\n"), result.stdout
+    # --html records through a Meshcat server, but does not show it: no address, no word of it
+    assert "Meshcat" not in result.stderr and "http" not in result.stderr, result.stderr
+
+
+def test_run_help_says_how_several_runs_name_their_files():
+    parser = argparse.ArgumentParser()
+    run_command.add_arguments(parser)
+    helps = {action.dest: action.help for action in parser._actions}
+    for flag in ("html", "plot"):
+        assert "with several --feedback, one file per run, named FILE with _FEEDBACK before " \
+               "its suffix" in helps[flag], helps[flag]
+    assert "with several --feedback, one file (no _FEEDBACK in its name)" in helps["json"]
+    assert "address is printed" in helps["meshcat"]
+
+
+def test_the_meshcat_address_is_printed_only_when_it_is_to_be_shown(capfd, caplog):
+    """start_meshcat: silent for a server that only records (--html, show-model); its
+    address on stderr with show=True (--meshcat). Drake's own INFO message (the "drake"
+    logger) says the address: the negative control, what the silent start holds back."""
+    from geodex_drake.commands.options import start_meshcat
+    from geodex_drake.visualization import StartLocalMeshcat
+
+    def said():
+        messages = [r.getMessage() for r in caplog.records if r.name == "drake"]
+        caplog.clear()
+        return messages, capfd.readouterr().err
+
+    args = argparse.Namespace(meshcat_host=None)
+    drakes = StartLocalMeshcat()
+    assert said() == ([f"Meshcat listening for connections at {drakes.web_url()}"], "")
+    start_meshcat(args)
+    assert said() == ([], "")
+    shown = start_meshcat(args, show=True)
+    assert said() == ([], f"Meshcat: {shown.web_url()} (open it to watch the run; the "
+                          f"server ends with the command)\n")
+    later = StartLocalMeshcat()  # Drake's logging is as it was
+    assert said() == ([f"Meshcat listening for connections at {later.web_url()}"], "")
 
 
 def _error(capsys, arguments):
@@ -141,6 +189,18 @@ def test_bad_input_is_one_error_line_naming_it(arguments, names, capsys, tmp_pat
         assert name.replace("{tmp}", str(tmp_path)) in err, err
     assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # the output checks leave nothing behind
+
+
+def test_a_missing_output_folder_fails_at_once():
+    """The output paths are checked before the scenario is loaded and anything simulated:
+    the command (a process, imports included) ends in seconds, naming the path."""
+    start = time.perf_counter()
+    result = geodex("run", "wrench_grasp", "--plot", "MISSING_DIR/x.png", timeout=60)
+    elapsed = time.perf_counter() - start
+    assert result.returncode == 2, result.stderr
+    assert result.stderr == ("geodex-drake run: error: --plot MISSING_DIR/x.png: folder "
+                             "MISSING_DIR does not exist\n")
+    assert elapsed < 10, elapsed
 
 
 def test_a_negative_seed_is_an_error_line_not_a_traceback():

@@ -1,7 +1,9 @@
 """The notebooks: committed without outputs, and each runs to the end in its shortened form
 (GEODEX_NOTEBOOK_SHORT=1) on the "python3" kernel, which is the interpreter running pytest
-(jupyter_client runs a kernel spec whose command is "python" with sys.executable)."""
+(jupyter_client runs a kernel spec whose command is "python" with sys.executable); notebook
+02's output embeds its Meshcat recording."""
 
+import html
 import re
 import sys
 from pathlib import Path
@@ -76,3 +78,18 @@ def test_notebook_runs_shortened(name, monkeypatch, tmp_path):
               if output.output_type == "stream" and output.name == "stderr"
               and re.search(r"\w+Warning: ", output.text)]
     assert not warned, f"{name} printed Python warnings: {warned}"
+    if name == "02_grasp_in_meshcat.ipynb":
+        _assert_embeds_the_recording(notebook)
+
+
+def _assert_embeds_the_recording(notebook):
+    """The executed notebook's output holds the Meshcat page itself, in an iframe's srcdoc
+    (no file, no server: it is there once the kernel has stopped), with the recording."""
+    pages = [output.data["text/html"] for cell in notebook.cells
+             for output in cell.get("outputs", []) if "text/html" in output.get("data", {})]
+    frames = [match for page in pages for match in re.findall(r'<iframe srcdoc="([^"]*)"', page)]
+    assert len(frames) == 1, f"{len(frames)} iframes with a srcdoc in the outputs"
+    page = html.unescape(frames[0])
+    assert page.lstrip().startswith("<!DOCTYPE html>") and "<title>Drake MeshCat</title>" in page
+    assert "set_animation" in page  # the run's recording, not only the last frame
+    assert len(page) > 500_000, len(page)  # the viewer's script is inlined

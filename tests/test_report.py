@@ -1,6 +1,8 @@
 """The report's tables and figures, from synthetic trial documents (no simulation)."""
 
+import base64
 import csv
+import re
 
 import numpy as np
 
@@ -72,7 +74,7 @@ def test_write_report_without_simulation(tmp_path):
     options = dict(traces=False, planning=False, estimators=False, progress=False)
     paths = WriteReport(_document(angles=True), tmp_path, **options)
     assert [p.name for p in paths] == ["trials_wrench_grasp.json", "table_iii.md",
-                                       "table_iii.csv", "angles_wrench_grasp.png"]
+                                       "table_iii.csv", "angles_wrench_grasp.png", "index.html"]
     assert all(p.stat().st_size > 0 for p in paths)
     # A second scenario's report into the same folder: one Table III with both.
     cylinder = _document()
@@ -90,6 +92,44 @@ def test_write_report_without_simulation(tmp_path):
     assert (table.index("| wrench_grasp | hardware | raw")
             < table.index("| wrench_grasp | paper | estimated")
             < table.index("| cylinder_grasp | hardware |"))
+
+
+def _images(page):
+    """The PNGs of an index page, decoded from their data URIs."""
+    return [base64.b64decode(data) for data in
+            re.findall(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)]
+
+
+def test_the_index_page_holds_the_tables_the_figures_and_the_commands(tmp_path):
+    """index.html: Table III's rows, every PNG of the folder inline, the command of each
+    trials document ("command not recorded" for an older one without it), and nothing
+    fetched from elsewhere."""
+    options = dict(traces=False, planning=False, estimators=False, progress=False)
+    command = "geodex-drake trials wrench_grasp --n 4 --report 'my report' --set a=<b>"
+    WriteReport({**_document(angles=True), "command": command}, tmp_path, **options)
+    older = _document(angles=True)
+    older["scenario"] = "cube_pivot"  # an older document: no "command"
+    (tmp_path / "table_ii.csv").write_text("steps,SOCP [s]\n100,4.2\n")  # an earlier report's
+    (tmp_path / "traces_cube_pivot_raw.png").write_bytes(b"\x89PNG\r\n\x1a\nnot a real one")
+    paths = WriteReport(older, tmp_path, **options)
+    assert paths[-1].name == "index.html"
+    page = paths[-1].read_text()
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    for row in ("<td>wrench_grasp</td><td>hardware</td><td>estimated</td><td>4</td>",
+                "<td>cube_pivot</td><td>hardware</td><td>raw</td><td>4</td>",
+                "<td>75%</td><td>30-95%</td>", "<th>paper (hardware)</th>"):
+        assert row in page, row
+    assert "Table II" in page and "<td>100</td><td>4.2</td>" in page
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert len(pngs) == 3  # angles of both, and the traces
+    assert sorted(_images(page)) == sorted(p.read_bytes() for p in pngs)
+    assert "traces_cube_pivot_raw.png: cube_pivot, raw feedback: force traces of the median " \
+           "trial" in page
+    assert ("<code>geodex-drake trials wrench_grasp --n 4 --report &#x27;my report&#x27; "
+            "--set a=&lt;b&gt;</code>") in page  # escaped
+    assert "cube_pivot (trials_cube_pivot.json, seed 0): <em>command not recorded</em>" in page
+    assert not re.search(r"https?://", page) and "<script" not in page
+    assert not re.search(r'(src|href)="(?!data:)', page)  # nothing but data URIs
 
 
 def test_write_report_of_no_trials_writes_no_table(tmp_path):
@@ -113,8 +153,13 @@ def test_trials_report_command(tmp_path):
     names = {path.name for path in tmp_path.iterdir()}
     assert {"trials_sphere_pinch.json", "table_iii.md", "table_iii.csv",
             "traces_sphere_pinch_estimated.png", "table_ii.md", "table_ii.csv",
-            "estimators.csv", "estimators.png"} <= names
+            "estimators.csv", "estimators.png", "index.html"} <= names
     assert "| 100 |" in (tmp_path / "table_ii.md").read_text()
+    page = (tmp_path / "index.html").read_text()
+    assert "<h2>Table II" in page and "<td>sphere_pinch</td>" in page
+    assert page.count('<img src="data:image/png;base64,') == len(list(tmp_path.glob("*.png")))
+    assert "geodex-drake trials sphere_pinch --n 1 --seed 1" in page  # the command
+    assert f"all of it in one page: {tmp_path / 'index.html'}" in result.stdout
 
 
 def test_the_report_traces_the_median_trial_and_the_median_failure(tmp_path, monkeypatch):

@@ -2,6 +2,7 @@
 from the JSON file, and the dask backend giving the local backend's metrics."""
 
 import json
+import shlex
 import signal
 import subprocess
 import sys
@@ -143,6 +144,9 @@ def test_the_command_prints_table_iii_and_writes_the_records(local_run):
     assert [line.split()[0] for line in lines[2:]] == ["estimated", "raw"]
     assert (document["scenario"], document["seed"]) == ("wrench_grasp", 3)
     assert document["overrides"] == SHORT_OVERRIDES
+    assert document["command"] == shlex.join([  # for the report
+        "geodex-drake", "trials", "wrench_grasp", "--n", "2", "--workers", "2", "--seed", "3",
+        *SHORT, "--json", str(path)])
     assert not path.with_name(path.name + ".tmp").exists()
     for feedback, group in document["feedback"].items():
         assert group["n"] == 2 and group["successes"] == sum(r["success"]

@@ -1,5 +1,6 @@
 """``geodex-drake bench planning|sim``: the benchmarks of geodex_drake.bench, as a table
-for people and, with --json, the figures for machines."""
+for people and, with --json, the figures for machines; what is being timed is said on
+stderr as it goes (--quiet: not)."""
 
 import json
 
@@ -24,6 +25,7 @@ def add_arguments(parser) -> None:
                           default=[100, 300, 1000, 3000],
                           help="step counts of the scaling table, 3 contacts "
                                "(default: 100 300 1000 3000; none to skip)")
+    _add_quiet_argument(planning)
     sim = sub.add_parser("sim", help="simulation speed of a scenario, split by system")
     sim.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
     sim.add_argument("--duration", type=positive_float,
@@ -31,6 +33,12 @@ def add_arguments(parser) -> None:
     sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario field, e.g. fingertip_contact.model=point")
     sim.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
+    _add_quiet_argument(sim)
+
+
+def _add_quiet_argument(parser) -> None:
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress lines on stderr (the table and --json are the same)")
 
 
 def run(args) -> int:
@@ -39,11 +47,12 @@ def run(args) -> int:
     if args.benchmark == "planning":
         report = time_planning(steps=args.steps, repeats=args.repeats,
                                scaling_contacts=args.scaling_contacts,
-                               scaling_steps=args.scaling_steps)
+                               scaling_steps=args.scaling_steps, progress=not args.quiet)
         _print_planning(report)
     else:
         report = time_simulation(args.scenario, duration=args.duration,
-                                 overrides=OverridesFromAssignments(args.set))
+                                 overrides=OverridesFromAssignments(args.set),
+                                 progress=not args.quiet)
         _print_simulation(report)
     if args.json:
         with open(args.json, "w") as file:

@@ -3,7 +3,9 @@ input (argparse prints "argument --flag: ..."), the output-path checks made befo
 simulation, and the Meshcat host option."""
 
 import argparse
+import logging
 import math
+import sys
 import tempfile
 from pathlib import Path
 
@@ -85,15 +87,31 @@ def add_meshcat_host_argument(parser) -> None:
                              "this machine see and change the scene (a warning says so)")
 
 
-def start_meshcat(args):
-    """A Meshcat on --meshcat-host (default localhost): StartLocalMeshcat."""
+def start_meshcat(args, *, show: bool = False):
+    """A Meshcat on --meshcat-host (default localhost): StartLocalMeshcat.
+
+    show: the user is to open it (--meshcat): its address is printed on stderr. Otherwise
+    the server only records (--html; Drake records through a server) and nothing is said
+    about it: Drake's own "Meshcat listening for connections at URL" line (an INFO
+    message of the "drake" logger) is held back while it starts. The warning that an
+    exposed host (--meshcat-host) is reachable by others is printed either way."""
     from geodex_drake.visualization import StartLocalMeshcat
 
     host = "localhost" if args.meshcat_host is None else args.meshcat_host
+    drake_logger = logging.getLogger("drake")
+    level = drake_logger.level
+    drake_logger.setLevel(max(logging.WARNING, drake_logger.getEffectiveLevel()))
     try:
-        return StartLocalMeshcat(host)
+        meshcat = StartLocalMeshcat(host)
     except ValueError as error:
         raise ValueError(f"--meshcat-host {host!r}: {error}") from None
+    finally:
+        drake_logger.setLevel(level)
+    if show:
+        sys.stderr.write(f"Meshcat: {meshcat.web_url()} (open it to watch the run; the "
+                         f"server ends with the command)\n")
+        sys.stderr.flush()
+    return meshcat
 
 
 def add_sensor_argument(parser) -> None:

@@ -11,6 +11,9 @@ from geodex_drake.experiment import FormatSummary, RunExperiment
 from geodex_drake.scenario import LoadScenario, OverridesFromAssignments
 from geodex_drake.systems.common import FEEDBACK
 
+_SEVERAL = ("with several --feedback, one file per run, named FILE with _FEEDBACK before its "
+            "suffix")
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
@@ -24,11 +27,18 @@ def add_arguments(parser) -> None:
                         help="override a scenario field, e.g. planner.min_force=1.0")
     add_sensor_argument(parser)
     parser.add_argument("--meshcat", action="store_true",
-                        help="show the run in Meshcat (a local page; the address is printed)")
+                        help="show the run live in Meshcat: a page on this machine whose "
+                             "address is printed on stderr (the server ends with the command)")
     add_meshcat_host_argument(parser)
-    parser.add_argument("--html", metavar="FILE", help="write the Meshcat recording as a page")
-    parser.add_argument("--plot", metavar="FILE", help="write the force traces as a PNG")
-    parser.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
+    parser.add_argument("--html", metavar="FILE",
+                        help="write the Meshcat recording as a self-contained page (a few MB); "
+                             f"{_SEVERAL}, e.g. run.html: run_estimated.html, run_raw.html")
+    parser.add_argument("--plot", metavar="FILE",
+                        help=f"write the force traces as a PNG; {_SEVERAL}, e.g. run.png: "
+                             f"run_estimated.png, run_raw.png")
+    parser.add_argument("--json", metavar="FILE",
+                        help="write the metrics as JSON; with several --feedback, one file "
+                             "(no _FEEDBACK in its name) that holds a list, a record per run")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -52,27 +62,33 @@ def run(args) -> int:
         overrides["random_seed"] = args.seed
     feedbacks = args.feedback or [None]
     several = len(feedbacks) > 1
-    # Everything is checked before the first run: the scenarios, then the output files.
-    scenarios = [LoadScenario(scenario_name=args.scenario, overrides={
-        **overrides, **({"feedback": feedback} if feedback else {})}) for feedback in feedbacks]
+    # Everything is checked before the first run: the output files (first: they need no
+    # scenario), then the scenarios.
     outputs = [("--json", args.json)] + [
-        (flag, _per_run(path, scenario.feedback, several))
-        for flag, path in (("--html", args.html), ("--plot", args.plot)) for scenario in scenarios]
+        (flag, _per_run(path, feedback, several))
+        for flag, path in (("--html", args.html), ("--plot", args.plot)) for feedback in feedbacks]
     for flag, path in outputs:
         if path is not None:
             check_output_file(path, flag)
-    results = []
-    for scenario in scenarios:
-        meshcat = start_meshcat(args) if args.meshcat or args.html else None
-        result = RunExperiment(scenario, meshcat=meshcat, progress=not args.quiet,
-                               html=_per_run(args.html, scenario.feedback, several))
+    scenarios = [LoadScenario(scenario_name=args.scenario, overrides={
+        **overrides, **({"feedback": feedback} if feedback else {})}) for feedback in feedbacks]
+    results, written = [], []
+    for feedback, scenario in zip(feedbacks, scenarios):
+        html = _per_run(args.html, feedback, several)
+        meshcat = start_meshcat(args, show=args.meshcat) if args.meshcat or html else None
+        result = RunExperiment(scenario, meshcat=meshcat, progress=not args.quiet, html=html)
+        if html:
+            written.append(html)
         if args.plot:
             from geodex_drake.plotting import PlotForceTraces
-            PlotForceTraces(result, _per_run(args.plot, scenario.feedback, several))
+            written.append(PlotForceTraces(result, _per_run(args.plot, feedback, several)))
         results.append(result)
     print(FormatSummary(results))
     if args.json:
         records = [result.record() for result in results]
         Path(args.json).write_text(json.dumps(records[0] if len(records) == 1 else records,
                                               indent=2))
+        written.append(args.json)
+    for path in written:
+        print(f"wrote {path}")
     return 0

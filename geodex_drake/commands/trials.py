@@ -4,6 +4,7 @@ success rates with 95% Wilson intervals and the force errors (the paper's Table 
 streams the records to --json, resuming from it. See geodex_drake.trials."""
 
 import sys
+from pathlib import Path
 
 from geodex_drake.commands.options import (add_sensor_argument, check_output_file,
                                            check_output_folder, integer_at_least,
@@ -41,7 +42,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--report", metavar="DIR",
                         help="write the tables (Markdown, CSV) and figures (PNG) here: Table "
                              "III of every trials run reported into DIR, force traces, pivot "
-                             "angles, Table II, the estimator comparison")
+                             "angles, Table II, the estimator comparison; and DIR/index.html, "
+                             "all of them in one page (figures inline, opens offline)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -59,7 +61,8 @@ def run(args) -> int:
         document = run_trials(args.scenario, n=args.n, feedbacks=args.feedback,
                               seed=args.seed, overrides=overrides, backend=args.backend,
                               workers=args.workers, scheduler=args.scheduler,
-                              json_path=args.json, progress=not args.quiet)
+                              json_path=args.json, progress=not args.quiet,
+                              command=getattr(args, "command_line", None))
     except KeyboardInterrupt:
         kept = (f"the finished trials are in {args.json}; the same command resumes"
                 if args.json else "nothing kept (no --json)")
@@ -69,5 +72,6 @@ def run(args) -> int:
     if args.report:
         from geodex_drake.report import WriteReport
         paths = WriteReport(document, args.report, progress=not args.quiet)
-        print(f"report: wrote {len(paths)} files to {args.report}")
+        print(f"report: wrote {len(paths)} files to {args.report}; all of it in one page: "
+              f"{Path(args.report) / 'index.html'}")
     return 0
