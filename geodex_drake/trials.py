@@ -490,4 +490,9 @@ def format_summary(document) -> str:
     lines = [f"{document['scenario']} ({seed_text}):"]
     for row in [header, *rows]:
         lines.append("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip())
+    unjudged = sum(1 for group in document["feedback"].values() for r in group["records"]
+                   if r.get("judged") is False)
+    if unjudged:
+        lines.append(f"note: {unjudged} trial(s) ended before the judged window (metrics."
+                     f"lift_end) and count as failures: their success is not judged")
     return "\n".join(lines)

@@ -310,3 +310,18 @@ def test_shortened_trials_judge_the_grasps():
     assert not lost["success"]
     assert lost["force_error_N"] is None and lost["force_error_true_N"] is None
     assert apart["feedback"]["estimated"]["force_error_N"]["failure"]["n"] == 0
+
+def test_the_summary_says_when_trials_ended_before_the_judged_window():
+    judged = {"scenario": "sphere_pinch", "feedback": "estimated", "trial": 0, "seed": 0,
+              "success": True, "judged": True, "force_error_N": 0.1}
+    short = {**judged, "trial": 1, "seed": 1, "success": False, "judged": False}
+
+    def document(records):
+        return {"scenario": "sphere_pinch", "feedback": {
+            feedback: {**stats, "records": records}
+            for feedback, stats in trials.summarize(records).items()}}
+
+    summary = trials.format_summary(document([judged, short]))
+    assert "1/2 (50%)" in summary
+    assert "note: 1 trial(s) ended before the judged window" in summary
+    assert "note:" not in trials.format_summary(document([judged]))   # all judged: no note
