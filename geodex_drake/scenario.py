@@ -9,6 +9,7 @@ over the file's entry, e.g. from the command line's `--set planner.min_force=1.0
 """
 
 
+import copy
 import dataclasses as dc
 import math
 from pathlib import Path
@@ -367,8 +368,8 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
     # The preset, below what the scenario's tactile section and the overrides set.
     given = set(yaml.safe_load(path.read_text())[scenario_name].get("tactile") or {})
     given |= set(overrides.get("tactile") or {})
-    preset = {key: value for key, value in SENSOR_PRESETS[scenario.sensor].items()
-              if key not in given}
+    preset = {key: copy.deepcopy(value)  # the presets' lists and mappings stay unshared
+              for key, value in SENSOR_PRESETS[scenario.sensor].items() if key not in given}
     scenario.tactile = dc.replace(scenario.tactile, **preset)
     try:
         scenario.check()

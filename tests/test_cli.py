@@ -138,6 +138,10 @@ BAD_INPUT = [  # (arguments, what the one error line must name: the flag or key,
     (RUN + ["--set", "estimator.method=psychic"], ["estimator", "method", "'psychic'"]),
     (RUN + ["--set", "admittance.stiffness=-1"], ["admittance", "stiffness", "-1"]),
     (RUN + ["--set", "tactile.period=0"], ["tactile", "period", "0"]),
+    (RUN + ["--set", "tactile.finger_saturation.thumb=0"],
+     ["tactile", "finger_saturation.thumb", "0.0"]),
+    (RUN + ["--sensor", "broken"], ["--sensor", "'broken'", "'paper', 'saturating'"]),
+    (TRIALS + ["--sensor", "broken"], ["--sensor", "'broken'", "'paper', 'saturating'"]),
     (RUN + ["--set", "object_params.mass=0"], ["object_params", "mass", "0"]),
     (RUN + ["--set", "metrics.hold_start=-1"], ["metrics.hold_start", "-1"]),
     (RUN + ["--set", "metrics.lift_end=.nan"], ["metrics.lift_end", "nan"]),
@@ -189,6 +193,20 @@ def test_bad_input_is_one_error_line_naming_it(arguments, names, capsys, tmp_pat
         assert name.replace("{tmp}", str(tmp_path)) in err, err
     assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # the output checks leave nothing behind
+
+
+@pytest.mark.parametrize("command", ["run", "trials"])
+def test_run_and_trials_take_every_sensor_preset(command):
+    from geodex_drake.commands import trials as trials_command
+    from geodex_drake.systems.tactile_sensor import SENSOR_PRESETS
+    module = {"run": run_command, "trials": trials_command}[command]
+    parser = argparse.ArgumentParser()
+    module.add_arguments(parser)
+    extra = ["--n", "2"] if command == "trials" else []
+    for preset in ("ideal", "hardware", "paper", "saturating"):
+        assert preset in SENSOR_PRESETS
+        assert parser.parse_args(["wrench_grasp", *extra, "--sensor", preset]).sensor == preset
+    assert "saturating" in parser.format_help()
 
 
 def test_a_missing_output_folder_fails_at_once():

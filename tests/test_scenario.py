@@ -124,5 +124,37 @@ def test_a_sensor_preset_sets_its_fields_below_the_scenarios_own(tmp_path):
     mine = LoadScenario(scenario_name="wrench_grasp", filename=path)
     assert mine.sensor == "paper" and mine.tactile.finger_bias_range == [0.2, 0.3]
     with pytest.raises(ValueError, match=r"sensor must be one of \('ideal', 'hardware', "
-                                         r"'paper'\), got 'perfect'"):
+                                         r"'paper', 'saturating'\), got 'perfect'"):
         LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "perfect"})
+
+
+def test_the_saturating_preset_puts_the_thumb_of_every_grasp_in_saturation():
+    """`--sensor saturating`: the paper level, and the thumb (the first finger of every grasp)
+    saturates at 2 N in total with a tenth of its taxels dead; an override of one of its
+    fields wins, and the presets' mappings are not shared between scenarios."""
+    for name in ScenarioNames():
+        scenario = LoadScenario(scenario_name=name, overrides={"sensor": "saturating"})
+        assert scenario.grasp.fingers[0] == "thumb"
+        assert scenario.tactile.finger_saturation == {"thumb": 2.0}
+        assert scenario.tactile.unresponsive_taxel_fraction == {"thumb": 0.1}
+        assert scenario.tactile.finger_bias_range == [0.0, 0.5]
+    first = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "saturating"})
+    first.tactile.finger_saturation["index"] = 1.0
+    second = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "saturating"})
+    assert second.tactile.finger_saturation == {"thumb": 2.0}
+    mine = LoadScenario(scenario_name="wrench_grasp", overrides=OverridesFromAssignments(
+        ["sensor=saturating", "tactile.finger_saturation.index=1.5"]))
+    assert mine.tactile.finger_saturation == {"index": 1.5}  # the override, not the preset's
+    assert mine.tactile.unresponsive_taxel_fraction == {"thumb": 0.1}
+    off = LoadScenario(scenario_name="wrench_grasp", overrides=OverridesFromAssignments(
+        ["sensor=saturating", "tactile.unresponsive_taxel_fraction={}"]))
+    assert off.tactile.unresponsive_taxel_fraction == {}
+    for sensor in ("ideal", "hardware", "paper"):
+        tactile = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": sensor}).tactile
+        assert (tactile.finger_saturation, tactile.finger_taxel_saturation,
+                tactile.unresponsive_taxel_fraction) == ({}, {}, {})
+    with pytest.raises(ValueError, match=r"tactile: TactileSensorParams\.unresponsive_taxel_"
+                                         r"fraction\.thumb must be a number in \[0, 1\], "
+                                         r"got 2\.0"):
+        LoadScenario(scenario_name="wrench_grasp",
+                     overrides={"tactile": {"unresponsive_taxel_fraction": {"thumb": 2.0}}})

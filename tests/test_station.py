@@ -64,6 +64,12 @@ def test_station_builds_with_named_subsystems_and_ports(name):
     prior = (estimator, estimator.get_prior_forces_input_port().get_index())
     plan = (planner, planner.get_desired_forces_output_port().get_index())
     assert diagram.connection_map()[prior] == plan
+    # Both estimators know which fingertips the sensor reports saturated.
+    sensor = diagram.GetSubsystemByName("tactile_sensor")
+    for name in ("force_estimator", "raw_forces"):
+        system = diagram.GetSubsystemByName(name)
+        assert diagram.connection_map()[(system, system.get_saturated_input_port().get_index())] \
+            == (sensor, sensor.get_saturated_output_port().get_index()), name
     # The default context, and a random one, start at the grasp: each finger's skin on its
     # contact point; the hand's desired positions there too, the arm's reference at q0.
     diagram_context = diagram.CreateDefaultContext()

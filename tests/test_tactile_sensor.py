@@ -28,6 +28,7 @@ from geodex_drake.models.taxels import FINGERS, TaxelLayout, capsule_distance_an
 from geodex_drake.sensing import NUM_DRAWS_PER_TAXEL
 from geodex_drake.systems.common import ObjectParams, Status
 from geodex_drake.systems.tactile_sensor import (
+    SENSOR_PRESETS,
     TAXELS_PER_FINGER,
     AddTactileRandomSources,
     TactileSensorModel,
@@ -310,17 +311,24 @@ def test_a_fingertip_noise_is_drawn_every_update_and_never_reads_below_zero(hydr
 
 
 def test_the_fingertip_errors_random_inputs_are_connected_only_when_used():
-    for params, names in ((TactileSensorParams(), set()),
-                          (TactileSensorParams(finger_bias_range=[0.1, 0.5],
-                                               finger_noise_std=0.2),
-                           {"tactile_sensor_finger_bias_draws",
-                            "tactile_sensor_finger_noise_draws"})):
+    optional = ["tactile_sensor_finger_bias_draws", "tactile_sensor_finger_noise_draws",
+                "tactile_sensor_unresponsive_taxel_draws"]
+    for params, names in (
+            (TactileSensorParams(), []),
+            (TactileSensorParams(finger_saturation={"thumb": 2.0},
+                                 finger_taxel_saturation={"thumb": 1.0},
+                                 unresponsive_taxel_fraction={"thumb": 0.01}), []),  # 0 taxels
+            (TactileSensorParams(finger_bias_range=[0.1, 0.5], finger_noise_std=0.2),
+             optional[:2]),
+            (TactileSensorParams(finger_bias_range=[0.1, 0.5], finger_noise_std=0.2,
+                                 unresponsive_taxel_fraction={"thumb": 0.1}), optional)):
         builder, plant, *_ = _hand_on_a_slide()
         sensor = builder.AddSystem(TactileSensorModel(plant, params=params))
         AddTactileRandomSources(builder, sensor)
-        added = {system.get_name() for system in builder.GetSystems()}
-        assert added & {"tactile_sensor_finger_bias_draws",
-                        "tactile_sensor_finger_noise_draws"} == names
+        added = [system.get_name() for system in builder.GetSystems()]
+        assert [name for name in added if name in optional] == names
+        if names:  # after every other source, so that a seed's other draws stay
+            assert added[-1] == names[-1]
 
 
 def test_after_a_release_the_phantom_is_no_contact_and_is_gone_after_T(hydroelastic):
@@ -437,6 +445,189 @@ def test_missing_random_inputs_are_named(hydroelastic):
     _step(ideal, ideal_context)  # ideal: no random inputs needed
 
 
+# ---- faulty fingertips: a saturated total, a lower taxel level, dead taxels -----------------
+
+def test_a_fingertip_total_saturates_at_its_level_and_is_flagged(hydroelastic):
+    """The press (about 4 N on the index): finger_saturation 2 N on the index clips its total
+    reading at 2 N, its taxels in proportion (centre of pressure and normal kept), and
+    flags it; it still touches. With the default error model too. Negative controls: a 10 N
+    level (above the load), a level on the unloaded thumb."""
+    ideal, ideal_context = hydroelastic.sensor(TactileSensorParams.ideal())
+    _step(ideal, ideal_context)
+    truth = _read(ideal, ideal_context)
+    assert truth["finger_forces"][INDEX] > 3.5
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(
+        finger_saturation={"index": 2.0, "thumb": 2.0}))
+    _step(sensor, context)
+    read = _read(sensor, context)
+    assert read["finger_forces"][INDEX] == pytest.approx(2.0, rel=1e-12)
+    np.testing.assert_allclose(read["taxel_forces"], truth["taxel_forces"] * (
+        2.0 / truth["finger_forces"][INDEX]), rtol=1e-12, atol=0)
+    for port in ("contact_points_W", "contact_normals_W", "in_contact", "true_finger_forces"):
+        np.testing.assert_allclose(read[port], truth[port], atol=1e-12)
+    np.testing.assert_array_equal(sensor.get_saturated_output_port().Eval(context), [0, 1, 0, 0])
+    # The default error model: the same clip of what it reads.
+    noisy, noisy_context = hydroelastic.sensor(TactileSensorParams(
+        finger_saturation={"index": 2.0}))
+    _step(noisy, noisy_context)
+    assert noisy.get_finger_forces_output_port().Eval(noisy_context)[INDEX] == pytest.approx(
+        2.0, rel=1e-12)
+    np.testing.assert_array_equal(noisy.get_saturated_output_port().Eval(noisy_context),
+                                  [0, 1, 0, 0])
+    np.testing.assert_array_equal(noisy.get_in_contact_output_port().Eval(noisy_context),
+                                  [0, 1, 0, 0])
+    # Above the load: the reading is the load's, no flag.
+    high, high_context = hydroelastic.sensor(TactileSensorParams.ideal(
+        finger_saturation={"index": 10.0}))
+    _step(high, high_context)
+    np.testing.assert_array_equal(high.get_taxel_forces_output_port().Eval(high_context),
+                                  truth["taxel_forces"])
+    assert not high.get_saturated_output_port().Eval(high_context).any()
+
+
+def test_a_released_fingertip_is_not_saturated_by_its_phantom(hydroelastic):
+    """Hysteresis on (0.1 N a taxel at draws 0.5), a 0.2 N total level on the index: pressed,
+    it reads 0.2 N, flagged; released, its phantom (more than 0.2 N summed over its taxels) is
+    clipped too but is no contact, so it is not flagged."""
+    params = TactileSensorParams.ideal(enable_threshold=True, enable_hysteresis=True,
+                                       finger_saturation={"index": 0.2})
+    sensor, context = hydroelastic.sensor(params)
+    _step(sensor, context)
+    assert sensor.get_finger_forces_output_port().Eval(context)[INDEX] == pytest.approx(0.2)
+    assert sensor.get_saturated_output_port().Eval(context)[INDEX] == 1.0
+    hydroelastic.fix(sensor, context, ContactResults())
+    _step(sensor, context)
+    assert sensor.get_finger_forces_output_port().Eval(context)[INDEX] == pytest.approx(0.2)
+    assert sensor.get_in_contact_output_port().Eval(context)[INDEX] == 0.0
+    assert sensor.get_saturated_output_port().Eval(context)[INDEX] == 0.0
+
+
+@pytest.mark.parametrize("enable_saturation", [True, False])
+def test_a_fingertip_taxel_level_clips_and_flags_that_fingertip_only(hydroelastic,
+                                                                     enable_saturation):
+    """finger_taxel_saturation 0.5 N on the index: each of its taxels reads at most 0.5 N and
+    the index is flagged, with the calibrated 20 N level on or off; on the thumb alone it
+    changes nothing of the index (the negative control)."""
+    ideal, ideal_context = hydroelastic.sensor(TactileSensorParams.ideal())
+    _step(ideal, ideal_context)
+    f = ideal.get_taxel_forces_output_port().Eval(ideal_context)
+    assert (f > 0.5).any()
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(
+        enable_saturation=enable_saturation, finger_taxel_saturation={"index": 0.5}))
+    _step(sensor, context)
+    np.testing.assert_array_equal(sensor.get_taxel_forces_output_port().Eval(context),
+                                  np.minimum(f, 0.5))
+    np.testing.assert_array_equal(sensor.get_saturated_output_port().Eval(context), [0, 1, 0, 0])
+    thumb, thumb_context = hydroelastic.sensor(TactileSensorParams.ideal(
+        enable_saturation=enable_saturation, finger_taxel_saturation={"thumb": 0.5}))
+    _step(thumb, thumb_context)
+    np.testing.assert_array_equal(thumb.get_taxel_forces_output_port().Eval(thumb_context), f)
+    assert not thumb.get_saturated_output_port().Eval(thumb_context).any()
+
+
+def test_unresponsive_taxels_read_zero_under_load(hydroelastic):
+    """unresponsive_taxel_fraction 0.1 on the index: round(4.2) = 4 dead taxels, those of the
+    lowest draws, here drawn to be the 4 most loaded ones of the press. They read 0, the
+    others their load; the dead set is latched at the first update."""
+    ideal, ideal_context = hydroelastic.sensor(TactileSensorParams.ideal())
+    _step(ideal, ideal_context)
+    f = ideal.get_taxel_forces_output_port().Eval(ideal_context).reshape(K, N)
+    most = np.argsort(-f[INDEX], kind="stable")[:4]
+    assert np.all(f[INDEX, most] > 0) and np.count_nonzero(f[INDEX]) > 4
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(
+        unresponsive_taxel_fraction={"index": 0.1}))
+    draws = np.ones((K, N))
+    draws[INDEX, most] = 0.0
+    sensor.get_unresponsive_taxel_draws_input_port().FixValue(context, draws.ravel())
+    assert not sensor.unresponsive_taxels(context).any()  # before the first update: none
+    _step(sensor, context)
+    dead = np.zeros((K, N), dtype=bool)
+    dead[INDEX, most] = True
+    np.testing.assert_array_equal(sensor.unresponsive_taxels(context), dead)
+    y = sensor.get_taxel_forces_output_port().Eval(context).reshape(K, N)
+    np.testing.assert_array_equal(y[dead], 0.0)
+    np.testing.assert_array_equal(y[~dead], f[~dead])
+    assert sensor.get_finger_forces_output_port().Eval(context)[INDEX] == pytest.approx(
+        f[INDEX].sum() - f[INDEX, most].sum(), rel=1e-12)
+    assert sensor.get_true_finger_forces_output_port().Eval(context)[INDEX] == pytest.approx(
+        f[INDEX].sum(), rel=1e-12)  # the truth is the load
+    sensor.get_unresponsive_taxel_draws_input_port().FixValue(context, np.zeros(K * N))
+    _step(sensor, context)  # a later draw is not used
+    np.testing.assert_array_equal(sensor.unresponsive_taxels(context), dead)
+    unconnected = TactileSensorModel(hydroelastic.plant, params=TactileSensorParams.ideal(
+        unresponsive_taxel_fraction={"index": 0.1}))
+    unconnected_context = unconnected.CreateDefaultContext()
+    hydroelastic.fix(unconnected, unconnected_context, hydroelastic.results)
+    with pytest.raises(RuntimeError, match="unresponsive_taxel_draws"):
+        unconnected.EvalUniquePeriodicDiscreteUpdate(unconnected_context)
+
+
+@pytest.mark.parametrize("preset", ["hardware", "paper"])
+def test_dead_taxels_leave_a_seeds_other_draws_as_they_were(preset):
+    """Seeded simulations of the press: dead taxels on the unloaded thumb (a new random
+    source, added last) leave every reading and parameter of the preset as it was; on the
+    pressed index, its live taxels read as without them (the hardware preset: no
+    per-fingertip bias rescales them), its dead ones 0."""
+    base = dc.replace(TactileSensorParams(), **SENSOR_PRESETS[preset])
+    times = (0.01, 0.02, 0.03)
+    before = _simulate(1, params=base, times=times)
+    thumb = _simulate(1, params=dc.replace(base, unresponsive_taxel_fraction={"thumb": 0.5}),
+                      times=times)
+    for a, b in zip(before[4], thumb[4]):
+        np.testing.assert_array_equal(a, b)
+    assert before[4][-1].any()
+    np.testing.assert_array_equal(before[0].taxel_parameters(before[1]).threshold,
+                                  thumb[0].taxel_parameters(thumb[1]).threshold)
+    assert thumb[0].unresponsive_taxels(thumb[1]).sum(axis=1).tolist() == [21, 0, 0, 0]
+    if preset != "hardware":
+        return
+    index = _simulate(1, params=dc.replace(base, unresponsive_taxel_fraction={"index": 0.5}),
+                      times=times)
+    dead = index[0].unresponsive_taxels(index[1]).reshape(-1)
+    assert dead.sum() == 21
+    for a, b in zip(before[4], index[4]):
+        np.testing.assert_array_equal(b[dead], 0.0)
+        np.testing.assert_array_equal(b[~dead], a[~dead])
+    assert (before[4][-1][dead] > 0).any()  # a dead taxel that the press loads
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("finger_saturation", {"thumb": 0.0}, r"finger_saturation\.thumb .* got 0\.0"),
+    ("finger_saturation", {"thumb": float("inf")}, r"finger_saturation\.thumb .* got inf"),
+    ("finger_saturation", {"pinky": 2.0}, r"finger_saturation names 'pinky'"),
+    ("finger_saturation", [2.0], r"finger_saturation must be a mapping .* got \[2\.0\]"),
+    ("finger_taxel_saturation", {"index": -1.0},
+     r"finger_taxel_saturation\.index .* got -1\.0"),
+    ("finger_taxel_saturation", {"index": True}, r"finger_taxel_saturation\.index .* got True"),
+    ("unresponsive_taxel_fraction", {"index": 1.5},
+     r"unresponsive_taxel_fraction\.index must be a number in \[0, 1\], got 1\.5"),
+    ("unresponsive_taxel_fraction", {"index": -0.1}, r"unresponsive_taxel_fraction\.index"),
+    ("unresponsive_taxel_fraction", {"index": "a few"},
+     r"unresponsive_taxel_fraction\.index .* got 'a few'")])
+def test_bad_faulty_fingertip_params_raise_naming_the_field(hydroelastic, field, value,
+                                                            message):
+    params = dc.replace(TactileSensorParams(), **{field: value})
+    with pytest.raises(ValueError, match=rf"TactileSensorParams\.{message}"):
+        TactileSensorModel(hydroelastic.plant, params=params)
+
+
+def test_a_faulty_fingertip_must_be_one_of_the_sensors(hydroelastic):
+    with pytest.raises(ValueError, match=r"finger_saturation names 'thumb', not a finger of "
+                                         r"this sensor \('index',\)"):
+        TactileSensorModel(hydroelastic.plant, params=TactileSensorParams(
+            finger_saturation={"thumb": 2.0}), fingers=("index",))
+
+
+def test_the_saturating_preset_saturates_the_thumb_below_its_wrench_plan():
+    """The preset: "paper", and the thumb's total at most 2 N with 4 dead taxels."""
+    params = dc.replace(TactileSensorParams(), **SENSOR_PRESETS["saturating"])
+    params.validate()
+    assert params.finger_bias_range == SENSOR_PRESETS["paper"]["finger_bias_range"]
+    assert params.finger_saturation == {"thumb": 2.0}
+    assert params.unresponsive_count("thumb") == 4 and params.unresponsive_count("index") == 0
+    assert params.finger_saturation["thumb"] > 1.5  # above the wrench plan's minimum force
+
+
 # ---- ports, parameters, construction errors -------------------------------------------------
 
 def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
@@ -447,6 +638,7 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
               "noise_draws": sensor.get_noise_draws_input_port(),
               "finger_bias_draws": sensor.get_finger_bias_draws_input_port(),
               "finger_noise_draws": sensor.get_finger_noise_draws_input_port(),
+              "unresponsive_taxel_draws": sensor.get_unresponsive_taxel_draws_input_port(),
               "geometry_query": sensor.get_geometry_query_input_port()}
     outputs = {"taxel_forces": (sensor.get_taxel_forces_output_port(), K * N),
                "finger_forces": (sensor.get_finger_forces_output_port(), K),
@@ -463,6 +655,7 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
     assert inputs["taxel_parameter_draws"].size() == NUM_DRAWS_PER_TAXEL * K * N
     assert inputs["noise_draws"].size() == K * N
     assert (inputs["finger_bias_draws"].size(), inputs["finger_noise_draws"].size()) == (2 * K, K)
+    assert inputs["unresponsive_taxel_draws"].size() == K * N
     for name, (port, size) in outputs.items():
         assert sensor.GetOutputPort(name).get_index() == port.get_index()
         assert port.size() == size

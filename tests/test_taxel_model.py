@@ -1,6 +1,8 @@
 """The tactile fingertip's numpy layer (geodex_drake.sensing): contact -> taxel forces, and the
 per-taxel error model of paper IV-A, with hand-made contacts and known numbers."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -20,10 +22,12 @@ from geodex_drake.sensing import (
     nearest_taxels,
     offset_finger_readings,
     point_contact_weights,
+    saturate_finger_totals,
     saturated_taxels,
     spread_point_force_on_taxels,
     taxel_summary,
     touching_taxels,
+    unresponsive_taxels,
 )
 
 LAYOUT = TaxelLayout.load()
@@ -404,3 +408,66 @@ def test_finger_offsets_move_each_loaded_sum_and_never_read_below_zero(loads, of
     np.testing.assert_array_equal(out[1], y[1])
     assert np.all(out >= 0)
     assert np.all(offset_finger_readings(y, offsets, loaded, saturation_level=1.0) <= 1.0)
+
+
+def test_a_saturation_level_per_taxel_clips_and_flags_each_at_its_own():
+    """S per taxel (a faulty fingertip's lower level, inf where none): each reading is clipped
+    at its own level, saturated_taxels flags it there, and a load clipped below its threshold
+    still touches."""
+    forces = np.array([[0.5, 1.5, 3.0], [0.5, 1.5, 30.0]])
+    levels = np.array([[1.0, 1.0, 1.0], [np.inf, np.inf, 20.0]])
+    settings = ErrorModelSettings(threshold=False, hysteresis=False, force_error=False,
+                                  noise=False, saturation_level=levels)
+    readings, _ = apply_error_model(forces, 0 * forces, 0 * forces, _parameters(forces.shape),
+                                    0 * forces, 0.01, settings)
+    np.testing.assert_array_equal(readings, [[0.5, 1.0, 1.0], [0.5, 1.5, 20.0]])
+    np.testing.assert_array_equal(saturated_taxels(readings, settings),
+                                  [[False, True, True], [False, False, True]])
+    high = _parameters(forces.shape, threshold=1.2)
+    touching = touching_taxels(readings, high, dc.replace(settings, threshold=True))
+    np.testing.assert_array_equal(touching, [[False, True, True], [False, True, True]])
+
+
+def test_an_unresponsive_taxel_reads_zero_under_any_load_and_keeps_no_residual():
+    forces = np.array([2.0, 2.0, 0.0])
+    dead = np.array([True, False, False])
+    params = _parameters(forces.shape, threshold=0.1, hysteresis=0.2, noise_std=0.02)
+    readings, residual = apply_error_model(forces, np.zeros(3), np.full(3, 0.2), params,
+                                           np.full(3, 3.0), 0.01, ErrorModelSettings(),
+                                           unresponsive=dead)
+    np.testing.assert_allclose(readings, [0.0, 2.06, 0.198 + 0.06])  # the third: hysteresis
+    np.testing.assert_array_equal(residual[0], 0.0)
+    live, _ = apply_error_model(forces, np.zeros(3), np.full(3, 0.2), params, np.full(3, 3.0),
+                                0.01, ErrorModelSettings())
+    np.testing.assert_array_equal(live[1:], readings[1:])  # the others as without the mask
+    assert live[0] == pytest.approx(2.06)
+
+
+def test_unresponsive_taxels_are_the_lowest_draws_of_each_fingertip():
+    draws = np.array([[0.9, 0.1, 0.5, 0.3], [0.2, 0.2, 0.7, 0.0]])
+    np.testing.assert_array_equal(unresponsive_taxels(draws, [2, 1]),
+                                  [[False, True, False, True], [False, False, False, True]])
+    np.testing.assert_array_equal(unresponsive_taxels(np.zeros((1, 4)), [2]),
+                                  [[True, True, False, False]])  # ties: by index
+    assert not unresponsive_taxels(draws, [0, 0]).any()
+    assert unresponsive_taxels(draws, [4, 4]).all()
+    with pytest.raises(ValueError, match="counts"):
+        unresponsive_taxels(draws, [5, 0])
+    with pytest.raises(ValueError, match="shapes"):
+        unresponsive_taxels(draws, [1])
+
+
+def test_a_fingertip_total_saturates_at_its_level_keeping_its_proportions():
+    """Level 2 N on fingertip 0 (3 N read) and 5 N on fingertip 1 (1.5 N read), none on 2:
+    fingertip 0 reads 2 N in the same proportions and is saturated; a total exactly at its
+    level is saturated too; below it nothing changes."""
+    y = np.array([[1.0, 2.0, 0.0], [0.5, 1.0, 0.0], [30.0, 0.0, 0.0]])
+    out, saturated = saturate_finger_totals(y, [2.0, 5.0, np.inf])
+    np.testing.assert_allclose(out[0], [2 / 3, 4 / 3, 0.0], rtol=1e-15)
+    assert out[0].sum() == pytest.approx(2.0, rel=1e-15)
+    np.testing.assert_array_equal(out[1:], y[1:])
+    np.testing.assert_array_equal(saturated, [True, False, False])
+    _, at_level = saturate_finger_totals(y, [3.0, 1.5, 30.0])
+    np.testing.assert_array_equal(at_level, [True, True, True])
+    _, unloaded = saturate_finger_totals(np.zeros((1, 3)), [2.0])
+    assert not unloaded.any()

@@ -121,5 +121,7 @@ def add_sensor_argument(parser) -> None:
     parser.add_argument("--sensor", choices=tuple(SENSOR_PRESETS),
                         help="the sensor's error level: ideal (none), hardware (the "
                              "characterisation of paper IV-A), paper (its simulation: a "
-                             "per-fingertip bias of up to 0.5 N on top); default: the "
+                             "per-fingertip bias of up to 0.5 N on top), saturating (paper, "
+                             "and the thumb's total reading saturates at 2 N with 4 of its "
+                             "42 taxels dead: the paper's failures); default: the "
                              "scenario's (hardware)")

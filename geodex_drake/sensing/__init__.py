@@ -10,8 +10,10 @@ from geodex_drake.sensing.error_model import (
     finger_biases,
     map_taxel_parameter_draws,
     offset_finger_readings,
+    saturate_finger_totals,
     saturated_taxels,
     touching_taxels,
+    unresponsive_taxels,
 )
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
@@ -36,8 +38,10 @@ __all__ = [
     "nearest_taxels",
     "map_taxel_parameter_draws",
     "point_contact_weights",
+    "saturate_finger_totals",
     "saturated_taxels",
     "spread_point_force_on_taxels",
     "taxel_summary",
     "touching_taxels",
+    "unresponsive_taxels",
 ]

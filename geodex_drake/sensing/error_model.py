@@ -20,11 +20,20 @@ hysteresis memory r_i (state), a standard normal draw z_i and the time step dt, 
                       (on release the taxel keeps reading up to h_i, decaying to 0)
   4. noise            y_i <- max(0, y_i + sigma_i z_i) where y_i > 0  (a taxel that reads
                       nothing, below its threshold, stays at exactly 0)
-  5. saturation       y_i <- min(y_i, S)   (S = 20 N, the calibrated range)
+  5. saturation       y_i <- min(y_i, S)   (S = 20 N, the calibrated range; S may be given
+                      per taxel, e.g. lower on a faulty fingertip)
+  6. unresponsive     y_i <- 0, r_i' <- 0 where taxel i is dead (``unresponsive``, given):
+                      it reads nothing whatever the load, and keeps no hysteresis
 
 Each step can be switched off (``ErrorModelSettings``): off, step 1 keeps x_i = f_i, step 2
 activates every loaded taxel (x_i > 0), step 3 keeps r_i = 0, steps 4 and 5 do nothing; with all
-off, y_i = f_i exactly.
+off, y_i = f_i exactly. Step 6 applies only with a mask of dead taxels.
+
+Faults of a whole fingertip, after the taxels' model (the paper's failures, V: "the raw
+measurement was saturated at a certain level despite the torque applied by the finger
+joint"): ``saturate_finger_totals`` clips a fingertip's total reading at a level L_k [N],
+scaling its taxels so that they sum to L_k (its centre of pressure and normal kept);
+``unresponsive_taxels`` picks the dead taxels of step 6 from uniform draws.
 
 What a reading tells, from the readings and the calibration alone (``touching_taxels``,
 ``saturated_taxels``):
@@ -36,7 +45,9 @@ What a reading tells, from the readings and the calibration alone (``touching_ta
               (1 - theta_i / h_i) T <= T / 2 after the release) cannot be told from a load; nor,
               noise aside, a residual within a few sigma_i of theta_i.
   saturated   y_i >= S (with saturation on): step 5 clipped the reading, whose load is
-              then unknown beyond S.
+              then unknown beyond S. A fingertip whose total reading
+              ``saturate_finger_totals`` clipped is saturated the same way: its total is a
+              lower bound of its load.
 """
 
 import dataclasses as dc
@@ -60,14 +71,17 @@ class TaxelErrorParameters:
 
 @dc.dataclass(frozen=True)
 class ErrorModelSettings:
-    """Which effects are on, the saturation level S [N] and the hysteresis decay time T [s]."""
+    """Which effects are on, the saturation level S [N] and the hysteresis decay time T [s].
+
+    saturation_level: a number, or an array broadcastable to the readings' shape (a level per
+    taxel; inf: that taxel does not saturate)."""
 
     threshold: bool = True
     hysteresis: bool = True
     force_error: bool = True
     noise: bool = True
     saturation: bool = True
-    saturation_level: float = 20.0
+    saturation_level: float | np.ndarray = 20.0
     hysteresis_decay_time: float = 1.0
 
 
@@ -93,12 +107,13 @@ def map_taxel_parameter_draws(draws, *, threshold_range, hysteresis_range, force
 
 
 def apply_error_model(ideal_forces, mismatch, residual, parameters: TaxelErrorParameters,
-                      noise_draws, dt: float, settings: ErrorModelSettings):
+                      noise_draws, dt: float, settings: ErrorModelSettings, unresponsive=None):
     """One sensor update (see the module docstring for the equations).
 
     ideal_forces: f >= 0 [N]; mismatch: m in [0, 1]; residual: the hysteresis memory r [N];
     noise_draws: standard normal z; all of one shape, like the parameters' arrays.
-    dt: time since the previous update [s]. Returns (readings y [N], new residual r' [N]).
+    dt: time since the previous update [s]. unresponsive: None, or bool of that shape, the
+    dead taxels (step 6). Returns (readings y [N], new residual r' [N]).
     """
     f = np.maximum(np.asarray(ideal_forces, dtype=float), 0.0)
     x = f
@@ -122,6 +137,10 @@ def apply_error_model(ideal_forces, mismatch, residual, parameters: TaxelErrorPa
         y = np.where(y > 0.0, np.maximum(y + parameters.noise_std * noise_draws, 0.0), 0.0)
     if settings.saturation:
         y = np.minimum(y, settings.saturation_level)
+    if unresponsive is not None:
+        dead = np.asarray(unresponsive, dtype=bool)
+        y = np.where(dead, 0.0, y)
+        new_residual = np.where(dead, 0.0, new_residual)
     return y, new_residual
 
 
@@ -175,3 +194,32 @@ def offset_finger_readings(readings, offsets, loaded, saturation_level=None) -> 
     if saturation_level is not None:
         y = np.minimum(y, saturation_level)
     return y
+
+
+def unresponsive_taxels(draws, counts) -> np.ndarray:
+    """The dead taxels (bool (k, N)) from uniform draws (k, N): in row k, the counts[k] taxels
+    of the lowest draws (ties by taxel index), so that a fingertip has exactly counts[k]
+    (k,) dead taxels, a different set for other draws."""
+    u = np.asarray(draws, dtype=float)
+    counts = np.asarray(counts, dtype=int)
+    if u.ndim != 2 or counts.shape != u.shape[:1]:
+        raise ValueError(f"draws must be (k, N) and counts (k,), got shapes {u.shape} and "
+                         f"{counts.shape}")
+    if np.any(counts < 0) or np.any(counts > u.shape[1]):
+        raise ValueError(f"counts must be in [0, {u.shape[1]}], got {counts.tolist()}")
+    ranks = np.argsort(np.argsort(u, axis=1, kind="stable"), axis=1, kind="stable")
+    return ranks < counts[:, None]
+
+
+def saturate_finger_totals(readings, levels) -> tuple[np.ndarray, np.ndarray]:
+    """Clips each fingertip's total reading at its level: the readings (k, N) [N] of a
+    fingertip whose sum exceeds levels[k] [N] ((k,), > 0; inf: none) are scaled to sum to
+    it, keeping their proportions (and so its centre of pressure and normal). Returns
+    (readings, saturated (k,) bool): saturated where the sum was at least the level, the
+    total then a lower bound of the fingertip's load."""
+    y = np.asarray(readings, dtype=float)
+    levels = np.asarray(levels, dtype=float)
+    total = y.sum(axis=1)
+    saturated = total >= levels
+    scale = np.where(saturated & (total > 0), levels / np.where(total > 0, total, 1.0), 1.0)
+    return y * scale[:, None], saturated

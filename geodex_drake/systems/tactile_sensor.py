@@ -28,8 +28,10 @@ from geodex_drake.sensing.error_model import (
     finger_biases,
     offset_finger_readings,
     map_taxel_parameter_draws,
+    saturate_finger_totals,
     saturated_taxels,
     touching_taxels,
+    unresponsive_taxels,
 )
 from geodex_drake.sensing.skin_pressure import SkinSamples, skin_on_shape_load
 from geodex_drake.sensing.taxel_forces import (
@@ -68,6 +70,19 @@ class TactileSensorParams:
         presets"); [0, 0] is off.
     finger_noise_std: white gaussian noise on each loaded fingertip's sum, per sample,
         applied the same way [N]; 0 is off.
+    finger_saturation: finger name -> the level [N] at which that fingertip's total
+        reading saturates (a faulty fingertip, the paper's failures in section V: "the raw
+        measurement was saturated at a certain level despite the torque applied by the
+        finger joint"): above it, its readings are scaled to sum to the level (centre of
+        pressure and normal kept), after every other error, and the fingertip is reported
+        on ``saturated``. An absolute level: the sensor knows nothing of the plan. {}: none.
+    finger_taxel_saturation: finger name -> a saturation level [N] for each taxel of that
+        fingertip, in place of ``saturation`` where lower (with enable_saturation off, it
+        applies alone). {}: none.
+    unresponsive_taxel_fraction: finger name -> the fraction in [0, 1] of that fingertip's
+        42 taxels that are dead, reading 0 whatever the load: round(fraction * 42) taxels,
+        chosen by uniform draws once per fingertip from the Context's random source
+        (``unresponsive_taxel_draws``, latched like the taxels' parameters). {}: none.
     point_contact_radius: without the geometry_query input (or for a shape the skin
         model does not know), a point contact is spread over the taxels within it [m].
     skin_sample_spacing: with the geometry_query input, a point contact's taxel loads come
@@ -96,6 +111,9 @@ class TactileSensorParams:
     enable_saturation: bool = True
     finger_bias_range: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
     finger_noise_std: float = 0.0
+    finger_saturation: dict[str, float] = dc.field(default_factory=dict)
+    finger_taxel_saturation: dict[str, float] = dc.field(default_factory=dict)
+    unresponsive_taxel_fraction: dict[str, float] = dc.field(default_factory=dict)
     point_contact_radius: float = 0.008
     skin_sample_spacing: float = 7.5e-4
     scale_to_solver_force: bool = True
@@ -140,6 +158,24 @@ class TactileSensorParams:
             if not isinstance(value, bool):
                 raise ValueError(f"TactileSensorParams.{name} must be true or false, "
                                  f"got {value!r}")
+        for name, what, largest in (
+                ("finger_saturation", "a positive finite number [N]", None),
+                ("finger_taxel_saturation", "a positive finite number [N]", None),
+                ("unresponsive_taxel_fraction", "a number in [0, 1]", 1.0)):
+            value = getattr(self, name)
+            if not isinstance(value, dict):
+                raise ValueError(f"TactileSensorParams.{name} must be a mapping of finger name "
+                                 f"to {what}, got {value!r}")
+            for finger, level in value.items():
+                if finger not in FINGERS:
+                    raise ValueError(f"TactileSensorParams.{name} names {finger!r}, not a "
+                                     f"finger; fingers: {', '.join(FINGERS)}")
+                ok = (not isinstance(level, bool) and isinstance(level, (int, float))
+                      and math.isfinite(level)
+                      and (0 <= level <= largest if largest is not None else level > 0))
+                if not ok:
+                    raise ValueError(f"TactileSensorParams.{name}.{finger} must be {what}, "
+                                     f"got {level!r}")
 
     @property
     def uses_parameter_draws(self) -> bool:
@@ -149,6 +185,15 @@ class TactileSensorParams:
     @property
     def uses_finger_bias(self) -> bool:
         return self.finger_bias_range[1] > 0
+
+    def unresponsive_count(self, finger: str) -> int:
+        """How many of the finger's taxels are dead (unresponsive_taxel_fraction)."""
+        return round(self.unresponsive_taxel_fraction.get(finger, 0.0) * TAXELS_PER_FINGER)
+
+    @property
+    def uses_unresponsive_draws(self) -> bool:
+        return any(self.unresponsive_count(finger) > 0
+                   for finger in self.unresponsive_taxel_fraction)
 
 
 # Named sensor error levels (Scenario.sensor, `--sensor`): fields of TactileSensorParams
@@ -163,6 +208,17 @@ SENSOR_PRESETS = {
     # a constant per-fingertip bias of up to 0.5 N (README "Sensor presets": white noise
     # of that size is averaged away by the loop; a bias is what breaks equilibrium).
     "paper": dict(finger_bias_range=[0.0, 0.5]),
+    # The paper's failures (section V: a fingertip "saturated at a certain level despite the
+    # torque applied by the finger joint", an error "beyond the modeled noise levels") on
+    # top of "paper", the level the scenarios' planner models (sigma 0.5 N): the thumb, the
+    # first finger of every grasp and the one that opposes the others (the largest planned
+    # normal force: 3.5 N in the wrench grasp with an ideal sensor, 3.4-3.8 N at the paper
+    # level), reads at most 2 N in total, and 4 of its 42 taxels (0.1) are dead. 2 N is an
+    # absolute level, below the thumb's planned force in the wrench grasp and above the
+    # planner's 1.5 N minimum: the thumb's reading is clipped (and flagged on `saturated`)
+    # whenever it carries its planned load.
+    "saturating": dict(finger_bias_range=[0.0, 0.5], finger_saturation={"thumb": 2.0},
+                       unresponsive_taxel_fraction={"thumb": 0.1}),
 }
 
 
@@ -183,6 +239,7 @@ class TactileSensorModel(LeafSystem):
         - noise_draws
         - finger_bias_draws (optional)
         - finger_noise_draws (optional)
+        - unresponsive_taxel_draws (optional)
         - geometry_query (optional)
         output_ports:
         - taxel_forces
@@ -212,7 +269,10 @@ class TactileSensorModel(LeafSystem):
         per-fingertip bias, latched at the first update; needed with finger_bias_range.
       finger_noise_draws: k standard normal draws (kGaussian) per update; needed with
         finger_noise_std > 0.
-      AddTactileRandomSources(builder, sensor) connects both to RandomSource systems, so that
+      unresponsive_taxel_draws: k N uniform draws (kUniform), (k, N) finger-major, latched at
+        the first update: a fingertip's round(fraction * 42) taxels of the lowest draws are
+        dead; needed with unresponsive_taxel_fraction.
+      AddTactileRandomSources(builder, sensor) connects them to RandomSource systems, so that
       diagram.SetRandomContext(context, RandomGenerator(seed)) seeds a run.
       geometry_query: optional abstract QueryObject (scene_graph.get_query_output_port()):
         the shapes and poses a point contact's skin pressure is computed from (below).
@@ -230,10 +290,13 @@ class TactileSensorModel(LeafSystem):
         threshold off: > 0), else 0.0. A hysteresis residual below that, the phantom reading
         of a taxel after its release, is no contact (it still counts in finger_forces,
         contact_points_W and contact_normals_W).
-      saturated: k, 1.0 where a taxel of the finger reads at the saturation level
-        ``params.saturation`` (its reading before saturation was at least that, and was
-        clipped), else 0.0; always 0.0 with saturation off. The finger's reading then
-        understates its load by an unknown amount.
+      saturated: k, 1.0 where a taxel of the finger reads at its saturation level
+        (``params.saturation``, or the finger's ``finger_taxel_saturation`` if lower), or
+        where the finger touches and its total reading is at its ``finger_saturation``
+        level (in both, the reading before saturation was at least that, and was clipped),
+        else 0.0; always 0.0 with no saturation on. The finger's reading then understates
+        its load by an unknown amount: it is a lower bound. A finger whose total was clipped
+        counts as in_contact.
       true_contact_forces_W: 3k ground truth, the net contact force each fingertip applies ON
         the other bodies (friction included), in W [N].
       true_finger_forces: k error-free normal force per fingertip, the sum of its ideal taxel
@@ -290,10 +353,32 @@ class TactileSensorModel(LeafSystem):
         self._fingers = tuple(fingers)  # in the caller's order: the order of the ports
         if not plant.is_finalized():
             raise ValueError("TactileSensorModel needs a finalized MultibodyPlant")
+        for name in ("finger_saturation", "finger_taxel_saturation",
+                     "unresponsive_taxel_fraction"):
+            for finger in getattr(self._p, name):
+                if finger not in self._fingers:
+                    raise ValueError(f"TactileSensorParams.{name} names {finger!r}, not a "
+                                     f"finger of this sensor {self._fingers}")
+        # The saturation levels: each taxel's (a number while no fingertip has its own) and
+        # each fingertip's total (inf: none).
+        saturation = self._p.enable_saturation
+        taxel_levels = self._p.saturation
+        if self._p.finger_taxel_saturation:
+            saturation = True
+            levels = np.full((len(self._fingers), TAXELS_PER_FINGER),
+                             self._p.saturation if self._p.enable_saturation else np.inf)
+            for finger, level in self._p.finger_taxel_saturation.items():
+                k = self._fingers.index(finger)
+                levels[k] = np.minimum(levels[k], level)
+            taxel_levels = levels
+        self._finger_levels = np.array([self._p.finger_saturation.get(finger, np.inf)
+                                        for finger in self._fingers], dtype=float)
+        self._unresponsive_counts = np.array([self._p.unresponsive_count(finger)
+                                              for finger in self._fingers])
         self._settings = ErrorModelSettings(
             threshold=self._p.enable_threshold, hysteresis=self._p.enable_hysteresis,
             force_error=self._p.enable_force_error, noise=self._p.enable_noise,
-            saturation=self._p.enable_saturation, saturation_level=self._p.saturation,
+            saturation=saturation, saturation_level=taxel_levels,
             hysteresis_decay_time=self._p.hysteresis_decay_time)
 
         # Fingertip bodies and skins, read once; no plant context is kept.
@@ -338,6 +423,8 @@ class TactileSensorModel(LeafSystem):
             "finger_bias_draws", 2 * kf, random_type=RandomDistribution.kUniform)
         self._finger_noise_draws_input = self.DeclareVectorInputPort(
             "finger_noise_draws", kf, random_type=RandomDistribution.kGaussian)
+        self._unresponsive_draws_input = self.DeclareVectorInputPort(
+            "unresponsive_taxel_draws", kf * n, random_type=RandomDistribution.kUniform)
         self._geometry_query_input = self.DeclareAbstractInputPort(
             "geometry_query", AbstractValue.Make(QueryObject()))
         self._skin_samples = SkinSamples.of(layout, self._p.skin_sample_spacing)
@@ -356,6 +443,7 @@ class TactileSensorModel(LeafSystem):
         self._residual_state = self.DeclareDiscreteState(kf * n)
         self._draws_state = self.DeclareDiscreteState(NUM_DRAWS_PER_TAXEL * kf * n)
         self._finger_draws_state = self.DeclareDiscreteState(2 * kf)
+        self._unresponsive_draws_state = self.DeclareDiscreteState(kf * n)
         self._latched_state = self.DeclareDiscreteState(1)
 
         self._taxel_forces_output = self.DeclareStateOutputPort(
@@ -397,6 +485,9 @@ class TactileSensorModel(LeafSystem):
 
     def get_finger_noise_draws_input_port(self) -> InputPort:
         return self._finger_noise_draws_input
+
+    def get_unresponsive_taxel_draws_input_port(self) -> InputPort:
+        return self._unresponsive_draws_input
 
     def get_geometry_query_input_port(self) -> InputPort:
         return self._geometry_query_input
@@ -442,6 +533,22 @@ class TactileSensorModel(LeafSystem):
         draws = context.get_discrete_state(self._draws_state).value()
         return self._map_draws(draws)
 
+    def unresponsive_taxels(self, context) -> np.ndarray:
+        """The dead taxels latched in ``context``, bool (k, 42); none before the first
+        update or without unresponsive_taxel_fraction."""
+        latched = context.get_discrete_state(self._latched_state).value()[0] > 0.5
+        draws = context.get_discrete_state(self._unresponsive_draws_state).value()
+        dead = self._dead_taxels(draws)
+        if dead is None or not latched:
+            return np.zeros((self._num_fingers, TAXELS_PER_FINGER), dtype=bool)
+        return dead
+
+    def _dead_taxels(self, draws) -> np.ndarray | None:
+        if not self._p.uses_unresponsive_draws:
+            return None
+        return unresponsive_taxels(
+            np.reshape(draws, (self._num_fingers, TAXELS_PER_FINGER)), self._unresponsive_counts)
+
     def _map_draws(self, draws) -> TaxelErrorParameters:
         u = np.asarray(draws).reshape(NUM_DRAWS_PER_TAXEL, self._num_fingers, TAXELS_PER_FINGER)
         return map_taxel_parameter_draws(
@@ -467,7 +574,9 @@ class TactileSensorModel(LeafSystem):
         draws = context.get_discrete_state(self._draws_state).value()
         latched = context.get_discrete_state(self._latched_state).value()[0] > 0.5
         finger_draws = context.get_discrete_state(self._finger_draws_state).value()
-        if (self._p.uses_parameter_draws or self._p.uses_finger_bias) and not latched:
+        dead_draws = context.get_discrete_state(self._unresponsive_draws_state).value()
+        if (self._p.uses_parameter_draws or self._p.uses_finger_bias
+                or self._p.uses_unresponsive_draws) and not latched:
             if self._p.uses_parameter_draws:
                 draws = self._required_input(self._parameter_draws_input, context)
                 discrete_state.get_mutable_vector(self._draws_state).SetFromVector(
@@ -476,6 +585,10 @@ class TactileSensorModel(LeafSystem):
                 finger_draws = self._required_input(self._finger_bias_draws_input, context)
                 discrete_state.get_mutable_vector(self._finger_draws_state).SetFromVector(
                     np.clip(finger_draws, 0.0, 1.0))
+            if self._p.uses_unresponsive_draws:
+                dead_draws = self._required_input(self._unresponsive_draws_input, context)
+                discrete_state.get_mutable_vector(self._unresponsive_draws_state).SetFromVector(
+                    np.clip(dead_draws, 0.0, 1.0))
             discrete_state.get_mutable_vector(self._latched_state).SetFromVector([1.0])
         if self._p.enable_noise:
             noise = self._required_input(self._noise_draws_input, context).reshape(kf, n)
@@ -486,7 +599,8 @@ class TactileSensorModel(LeafSystem):
         residual = context.get_discrete_state(self._residual_state).value().reshape(kf, n)
         parameters = self._map_draws(draws)
         readings, residual = apply_error_model(
-            ideal, mismatch, residual, parameters, noise, self._p.period, self._settings)
+            ideal, mismatch, residual, parameters, noise, self._p.period, self._settings,
+            unresponsive=self._dead_taxels(dead_draws))
         offsets = np.zeros(kf)
         if self._p.uses_finger_bias:
             offsets += finger_biases(np.reshape(finger_draws, (2, kf)),
@@ -498,11 +612,18 @@ class TactileSensorModel(LeafSystem):
             loaded = touching_taxels(readings, parameters, self._settings).any(axis=1)
             readings = offset_finger_readings(
                 readings, offsets, loaded,
-                self._p.saturation if self._p.enable_saturation else None)
+                self._settings.saturation_level if self._settings.saturation else None)
+        # A fingertip whose total is clipped (finger_saturation) while it touches is
+        # saturated, and still touches (the clip may scale a taxel below its threshold).
+        clipped = np.zeros(kf, dtype=bool)
+        if np.isfinite(self._finger_levels).any():
+            touching = touching_taxels(readings, parameters, self._settings).any(axis=1)
+            readings, clipped = saturate_finger_totals(readings, self._finger_levels)
+            clipped &= touching
 
         finger_forces, p_WC, n_W = taxel_summary(readings, R_WF, p_WF, self._layout)
-        in_contact = touching_taxels(readings, parameters, self._settings).any(axis=1)
-        saturated = saturated_taxels(readings, self._settings).any(axis=1)
+        in_contact = touching_taxels(readings, parameters, self._settings).any(axis=1) | clipped
+        saturated = saturated_taxels(readings, self._settings).any(axis=1) | clipped
         discrete_state.get_mutable_vector(self._taxel_state).SetFromVector(readings.reshape(-1))
         discrete_state.get_mutable_vector(self._finger_force_state).SetFromVector(finger_forces)
         discrete_state.get_mutable_vector(self._point_state).SetFromVector(p_WC.reshape(-1))
@@ -659,8 +780,9 @@ def AddTactileRandomSources(builder, sensor: TactileSensorModel, *,
     gaussian noise draws resampled every sensor period. Seed a run with
     ``diagram.SetRandomContext(context, RandomGenerator(seed))``. When the sensor's params
     use them, the per-fingertip errors' draws are connected too (finger_bias_draws, uniform
-    and latched like the taxels'; finger_noise_draws, gaussian every period). Returns the
-    taxels' two sources (parameter draws, noise draws)."""
+    and latched like the taxels'; finger_noise_draws, gaussian every period), and the dead
+    taxels' (unresponsive_taxel_draws, uniform and latched). Returns the taxels' two sources
+    (parameter draws, noise draws)."""
     if not parameter_sampling_interval > 0:
         raise ValueError(f"parameter_sampling_interval must be positive, got "
                          f"{parameter_sampling_interval!r}")
@@ -687,4 +809,10 @@ def AddTactileRandomSources(builder, sensor: TactileSensorModel, *,
         port = sensor.get_finger_noise_draws_input_port()
         builder.Connect(builder.AddNamedSystem(f"{name}_finger_noise_draws", RandomSource(
             RandomDistribution.kGaussian, port.size(), params.period)).get_output_port(0), port)
+    # Last, so that every other draw of a seed is the same with dead taxels or without.
+    if params.uses_unresponsive_draws:
+        port = sensor.get_unresponsive_taxel_draws_input_port()
+        builder.Connect(builder.AddNamedSystem(f"{name}_unresponsive_taxel_draws", RandomSource(
+            RandomDistribution.kUniform, port.size(), parameter_sampling_interval))
+            .get_output_port(0), port)
     return parameter_source, noise_source
