@@ -10,7 +10,9 @@ interleaved (SOCP, geometric, geometric, SOCP, ...) and the median is reported,
 so that both see the same machine load (`interleaved`). It also times the eq. 5 estimator, and
 the geometric planner's cost as the contacts (2 to 16, at 300 steps) and the
 steps (100 to 3000, 3 contacts) grow. `time_simulation` is a scenario's real-time
-factor and the split of its wall time between the systems.
+factor and the split of its wall time between the systems. `compare_estimators` is not a
+timing: the estimators' errors on random grasps with the paper's reading errors, nominal
+and with a saturated finger (issue 16).
 
 Geometric columns: "geometric" is `plan_trajectory_arrays` (the plans as stacked
 arrays, a step's Plan made on demand), "list" is `plan_trajectory` (a list of
@@ -24,6 +26,7 @@ the simulation's progress line: redrawn in place on a terminal; otherwise a line
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 import platform
 import statistics
@@ -33,11 +36,13 @@ from importlib.metadata import version
 
 import numpy as np
 
-from geodex_drake.geometry import (ContactSet, ContactTrajectory, LinearEstimator,
-                                   estimate_forces, plan_forces, plan_trajectory,
-                                   plan_trajectory_arrays)
-from geodex_drake.geometry.examples import (TABLE2_OBJECT, TABLE2_PLANNER, moving_grasp_arrays,
-                                            moving_ring_grasp_arrays)
+from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateContactsError,
+                                   FEPlane, LinearEstimator, PlanningError,
+                                   SaturationAwareEstimator, estimate_forces, plan_forces,
+                                   plan_trajectory, plan_trajectory_arrays)
+from geodex_drake.geometry.examples import (SHAPES, TABLE2_OBJECT, TABLE2_PLANNER,
+                                            moving_grasp_arrays, moving_ring_grasp_arrays,
+                                            random_grasp)
 
 # The paper's Table II: steps -> (SOCP, geometric) planning times [s].
 PAPER_TABLE2 = {100: (4.81, 0.31), 300: (13.36, 0.97)}
@@ -305,3 +310,206 @@ def _scaling(planner, repeats, contact_counts, step_counts, *, say, first_case,
     contacts = {str(n): row(*moving_ring_grasp_arrays(300, n)) for n in contact_counts}
     steps = {str(t): row(*moving_grasp_arrays(t)) for t in step_counts}
     return {"contacts_at_300_steps": contacts, "steps_with_3_contacts": steps}
+
+
+# The estimators `compare_estimators` compares, its cases, and its fault: the flagged
+# finger's reading clipped at a fraction of its true normal force, drawn from this range.
+COMPARED_ESTIMATORS = ("projection", "normal_consistent", "saturation_aware")
+ESTIMATOR_CASES = ("nominal", "saturated")
+CLIP_FRACTION = (0.4, 0.7)
+TAXELS_PER_CONTACT = 3  # taxels sharing a fingertip's load (an 8 mm point contact)
+
+
+def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
+                       spread: float = 0.5, min_force: float = TABLE2_PLANNER["min_force"],
+                       progress: bool = False) -> dict:
+    """The estimators' per-finger errors on seeded random grasps with the paper's
+    reading errors, nominal and with one finger saturated (issue 16). Returns the figures
+    (JSON-ready): cases.{nominal,saturated}.{projection,normal_consistent,
+    saturation_aware}.{median_N,p95_N}, the median and 95th percentile over every finger
+    of every grasp of |f_est,i - f_true,i| [N], and what they were drawn from.
+
+    Each grasp, from one numpy Generator seeded with `seed`:
+    - contacts: `random_grasp` of 3, 4 or 5 fingers (evenly) on a sphere, cylinder or box
+      (evenly), COM offset up to 0.3 of the size, gravity tilted up to 0.6 rad, with the
+      Table II object (0.3 kg, mu 0.9, sigma 0.5 N); a grasp the planner cannot hold
+      robustly is drawn again (counted in skipped_grasps);
+    - true forces: an equilibrium force inside the friction cones, the robust plan
+      (`plan_forces`, Table II settings: 12-sided pyramids and a minimum normal force
+      `min_force`, 0.5 N) moved along a random direction of the FE-plane by a distance
+      uniform in [0, t_max], t_max = `spread` * ||plan|| or less, where the force would
+      leave a Coulomb cone or a normal force drop below min_force / 2 (so every finger
+      still touches); spread 0: the plan itself;
+    - readings: the tactile error model of geodex_drake.sensing at the levels of the
+      sensor preset "paper" (TactileSensorParams with SENSOR_PRESETS["paper"]: taxel
+      threshold 0.1-0.5 N, hysteresis 0-0.2 N, force error 0.1-0.5 N, noise 0.01-0.03 N,
+      saturation at 20 N, then a per-fingertip bias of up to 0.5 N), one fresh sample:
+      each finger's true normal force shared by TAXELS_PER_CONTACT taxels (Dirichlet(2)
+      shares), each with a calibration mismatch uniform in [0, 1];
+    - the saturated case: the same readings, one finger (uniform) clipped to at most
+      CLIP_FRACTION (0.4-0.7, uniform) of its true normal force and flagged saturated for
+      "saturation_aware" (the others take the clipped reading as a value). Its bound is
+      always feasible: the true force meets it.
+    Every method gets the same prior: `prior` "plan", the plan (as the closed loop's
+    ForceEstimator, whose default prior is the planner's desired forces), or "none", zero
+    (the paper's eq. 5). With no finger flagged "saturation_aware" is "extrinsic_qp", so
+    "projection" here (no extrinsic contacts): the nominal figures match.
+
+    Also returned: flagged_finger (the errors at the flagged finger alone, saturated
+    case), estimate_us (each method's mean time a call, prebuilt per grasp), acceptance
+    (issue 16: saturated p95 of saturation_aware / projection <= 0.5, nominal <= 1.05).
+    progress: say on stderr which stage and grasp is being done (ProgressLine).
+    """
+    from geodex_drake.systems.tactile_sensor import SENSOR_PRESETS, TactileSensorParams  # pydrake
+
+    if int(grasps) != grasps or grasps < 1:
+        raise ValueError(f"grasps must be an integer >= 1, got {grasps!r}")
+    if prior not in ("plan", "none"):
+        raise ValueError(f"prior must be 'plan' or 'none', got {prior!r}")
+    for name, value in (("spread", spread), ("min_force", min_force)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    sensor = dc.replace(TactileSensorParams(), **SENSOR_PRESETS["paper"])
+    say = ProgressLine("bench estimators", enabled=progress)
+    rng = np.random.default_rng(seed)
+    draws, skipped = [], 0
+    stage = f"stage 1/3: drawing {grasps} grasps"
+    while len(draws) < grasps:
+        say(stage, f"{len(draws)}/{grasps}")
+        contacts = random_grasp(rng, num_fingers=int(rng.integers(3, 6)),
+                                shape=SHAPES[int(rng.integers(len(SHAPES)))], com_offset=0.3,
+                                gravity_tilt=0.6, **TABLE2_OBJECT)
+        try:
+            plan = plan_forces(contacts, min_force=min_force, edges=TABLE2_PLANNER["edges"])
+        except (PlanningError, DegenerateContactsError):
+            skipped += 1
+            continue
+        true_forces = _true_forces(rng, contacts, FEPlane.from_contacts(contacts).B,
+                                   plan.forces, spread, min_normal=min_force / 2)
+        normal_forces = np.einsum("ij,ij->i", contacts.normals, true_forces)
+        readings = _finger_readings(rng, normal_forces, sensor)
+        flagged = int(rng.integers(contacts.num_fingers))
+        clipped = readings.copy()
+        clipped[flagged] = min(readings[flagged],
+                               rng.uniform(*CLIP_FRACTION) * normal_forces[flagged])
+        draws.append(dict(contacts=contacts, plan=plan, true_forces=true_forces,
+                          readings=readings, clipped=clipped, flagged=flagged))
+
+    errors = {case: {method: [] for method in COMPARED_ESTIMATORS} for case in ESTIMATOR_CASES}
+    flagged_errors = {method: [] for method in COMPARED_ESTIMATORS}
+    seconds = {case: dict.fromkeys(COMPARED_ESTIMATORS, 0.0) for case in ESTIMATOR_CASES}
+    for number, case in enumerate(ESTIMATOR_CASES, start=2):
+        stage = f"stage {number}/3: case {case}"
+        for k, draw in enumerate(draws):
+            say(stage, f"grasp {k + 1}/{grasps}")
+            contacts = draw["contacts"]
+            estimators = {"projection": LinearEstimator.build(contacts, "projection"),
+                          "normal_consistent": LinearEstimator.build(contacts,
+                                                                     "normal_consistent"),
+                          "saturation_aware": SaturationAwareEstimator.build(contacts)}
+            flags = np.zeros(contacts.num_fingers, dtype=bool)
+            if case == "saturated":
+                flags[draw["flagged"]] = True
+            readings = draw["clipped"] if case == "saturated" else draw["readings"]
+            p = draw["plan"].forces if prior == "plan" else None
+            for method, estimator in estimators.items():
+                start = time.perf_counter()
+                if method == "saturation_aware":
+                    forces = estimator.estimate(readings, p, flags)
+                else:
+                    forces = estimator.estimate(readings, p)
+                seconds[case][method] += time.perf_counter() - start
+                finger_errors = np.linalg.norm(forces - draw["true_forces"], axis=1)[
+                    contacts.finger_indices]
+                errors[case][method].extend(finger_errors.tolist())
+                if case == "saturated":
+                    flagged_errors[method].append(float(finger_errors[draw["flagged"]]))
+    say.close()
+
+    def figures(values):
+        return {"median_N": float(np.median(values)), "p95_N": float(np.percentile(values, 95))}
+
+    cases = {case: {method: figures(values) for method, values in errors[case].items()}
+             for case in ESTIMATOR_CASES}
+    ratios = {case: cases[case]["saturation_aware"]["p95_N"] / cases[case]["projection"]["p95_N"]
+              for case in ESTIMATOR_CASES}
+    return {"benchmark": "estimators", "seed": seed, "grasps": grasps,
+            "skipped_grasps": skipped, "fingers_per_grasp": [3, 4, 5], "shapes": list(SHAPES),
+            "finger_errors_per_case": len(errors["nominal"]["projection"]),
+            "prior": prior, "spread": spread, "min_force_N": min_force,
+            "clip_fraction": list(CLIP_FRACTION),
+            "taxels_per_contact": TAXELS_PER_CONTACT,
+            "sensor": {name: getattr(sensor, name) for name in (
+                "activation_threshold_range", "hysteresis_range", "force_error_range",
+                "noise_std_range", "saturation", "finger_bias_range", "finger_noise_std")},
+            "cases": cases,
+            "flagged_finger": {method: figures(values)
+                               for method, values in flagged_errors.items()},
+            "estimate_us": {case: {method: 1e6 * total / grasps
+                                   for method, total in seconds[case].items()}
+                            for case in ESTIMATOR_CASES},
+            "acceptance": {"saturated_p95_ratio": ratios["saturated"],
+                           "saturated_goal": "<= 0.5",
+                           "saturated_met": ratios["saturated"] <= 0.5,
+                           "nominal_p95_ratio": ratios["nominal"],
+                           "nominal_goal": "<= 1.05",
+                           "nominal_met": ratios["nominal"] <= 1.05},
+            "python": platform.python_version(), "numpy": np.__version__}
+
+
+def _true_forces(rng, contacts, B, plan_forces_, spread, *, min_normal) -> np.ndarray:
+    """compare_estimators' true forces (n, 3) [N]: the plan moved along a random unit
+    direction of the FE-plane (columns of B) by a distance uniform in [0, t_max], t_max the
+    largest in [0, spread ||plan||] that keeps every force in its Coulomb cone with a
+    normal force of at least min_normal [N] (by bisection: the set is convex, the plan
+    in it)."""
+    direction = B @ rng.standard_normal(B.shape[1])
+    direction = (direction / np.linalg.norm(direction)).reshape(-1, 3)
+    normals, friction = contacts.normals, contacts.friction
+
+    def inside(t):
+        forces = plan_forces_ + t * direction
+        normal = np.einsum("ij,ij->i", normals, forces)
+        tangential = np.linalg.norm(forces - normal[:, None] * normals, axis=1)
+        return bool(np.all(normal >= min_normal) and np.all(tangential <= friction * normal))
+
+    low, high = 0.0, spread * float(np.linalg.norm(plan_forces_))
+    if not inside(high):
+        for _ in range(50):
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if inside(middle) else (low, middle)
+        high = low
+    return plan_forces_ + rng.uniform(0.0, high) * direction
+
+
+def _finger_readings(rng, normal_forces, sensor) -> np.ndarray:
+    """compare_estimators' readings (k,) [N] of fingers whose true normal forces are
+    normal_forces (k,) [N], one fresh sample of the error model at the levels of `sensor`
+    (TactileSensorParams): each load shared by TAXELS_PER_CONTACT taxels."""
+    from geodex_drake.sensing import (NUM_DRAWS_PER_TAXEL, ErrorModelSettings,
+                                      apply_error_model, finger_biases,
+                                      map_taxel_parameter_draws, offset_finger_readings,
+                                      touching_taxels)
+
+    k = len(normal_forces)
+    shares = rng.dirichlet(np.full(TAXELS_PER_CONTACT, 2.0), size=k)
+    ideal = np.maximum(normal_forces, 0.0)[:, None] * shares
+    settings = ErrorModelSettings(
+        threshold=sensor.enable_threshold, hysteresis=sensor.enable_hysteresis,
+        force_error=sensor.enable_force_error, noise=sensor.enable_noise,
+        saturation=sensor.enable_saturation, saturation_level=sensor.saturation,
+        hysteresis_decay_time=sensor.hysteresis_decay_time)
+    parameters = map_taxel_parameter_draws(
+        rng.uniform(size=(NUM_DRAWS_PER_TAXEL,) + ideal.shape),
+        threshold_range=sensor.activation_threshold_range,
+        hysteresis_range=sensor.hysteresis_range, force_error_range=sensor.force_error_range,
+        noise_std_range=sensor.noise_std_range)
+    taxels, _ = apply_error_model(ideal, rng.uniform(size=ideal.shape), np.zeros_like(ideal),
+                                  parameters, rng.standard_normal(ideal.shape), sensor.period,
+                                  settings)
+    offsets = finger_biases(rng.uniform(size=(2, k)), sensor.finger_bias_range)
+    offsets = offsets + sensor.finger_noise_std * rng.standard_normal(k)
+    loaded = touching_taxels(taxels, parameters, settings).any(axis=1)
+    taxels = offset_finger_readings(taxels, offsets, loaded,
+                                    sensor.saturation if sensor.enable_saturation else None)
+    return taxels.sum(axis=1)

@@ -57,6 +57,40 @@ def test_bench_planning_says_each_case_on_stderr_and_quiet_silences_it(tmp_path,
     assert keys(figures[False]) == keys(figures[True])
 
 
+def test_bench_estimators_writes_the_table_and_the_json_keys(tmp_path, capsys):
+    """A tiny case: the JSON has exactly the cases x methods x figures, the nominal figures
+    of saturation_aware are projection's (nothing flagged), a line per stage on stderr,
+    none with --quiet."""
+    out = tmp_path / "estimators.json"
+    arguments = ["bench", "estimators", "--grasps", "4", "--seed", "3", "--json", str(out)]
+    for quiet in (False, True):
+        assert cli.main(arguments + (["--quiet"] if quiet else [])) == 0
+        captured = capsys.readouterr()
+        assert "saturation_aware" in captured.out and f"wrote {out}" in captured.out
+        if quiet:
+            assert captured.err == ""
+        else:
+            assert [line.split(";")[0] for line in captured.err.splitlines()] == [
+                "[bench estimators] stage 1/3: drawing 4 grasps: 0/4",
+                "[bench estimators] stage 2/3: case nominal: grasp 1/4",
+                "[bench estimators] stage 3/3: case saturated: grasp 1/4"], captured.err
+    report = json.loads(out.read_text())
+    methods = {"projection", "normal_consistent", "saturation_aware"}
+    assert set(report["cases"]) == {"nominal", "saturated"}
+    for case in report["cases"].values():
+        assert set(case) == methods
+        for figures in case.values():
+            assert set(figures) == {"median_N", "p95_N"}
+            assert 0 <= figures["median_N"] <= figures["p95_N"] < 100
+    nominal = report["cases"]["nominal"]
+    assert nominal["saturation_aware"] == nominal["projection"]
+    assert report["seed"] == 3 and report["grasps"] == 4 and report["prior"] == "plan"
+    assert report["finger_errors_per_case"] >= 12  # 3-5 fingers a grasp
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "estimators", "--spread", "-1"])
+    assert "argument --spread: must be a finite number >= 0, got '-1'" in capsys.readouterr().err
+
+
 class _Terminal(io.StringIO):
     def isatty(self):
         return True

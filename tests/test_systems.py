@@ -8,7 +8,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from geodex_drake import (AdmittanceController, AdmittanceParams, ForceEstimator,
                           ForceEstimatorParams, ForcePlanner, ForcePlannerParams)
-from geodex_drake.geometry import ContactSet, LinearEstimator, estimate_forces, plan_forces
+from geodex_drake.geometry import (ContactSet, LinearEstimator, SaturationAwareEstimator,
+                                   estimate_forces, plan_forces)
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.systems.common import ObjectParams, Status
@@ -280,6 +281,90 @@ def test_estimator_too_few_and_degenerate_come_before_saturated():
     estimator.get_in_contact_input_port().FixValue(context, [1.0, 1.0, 0.0, 0.0])
     estimator.get_X_WO_input_port().FixValue(context, RigidTransform([0.0, 0.02, 0.0]))
     assert estimator.estimate(context)[1] == Status.DEGENERATE
+
+
+def test_saturation_aware_estimator_takes_saturated_readings_as_lower_bounds():
+    """method "saturation_aware": with `saturated` unconnected (none saturated) it is
+    "extrinsic_qp"; the index flagged, its reading is a lower bound (without a prior, its
+    normal force is pulled toward zero and sits on the bound); with the plan as prior and
+    the index reading half its planned load, the estimate gives back the plan, which the
+    other methods miss."""
+    params = ForceEstimatorParams(method="saturation_aware", prior="none")
+    estimator = ForceEstimator(params=params, object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+    forces, status = estimator.estimate(context)  # `saturated` unconnected
+    assert status == Status.OK
+    expected = estimate_forces(grasp_in_world(), READINGS[:3], method="extrinsic_qp")
+    np.testing.assert_allclose(forces.reshape(-1, 3)[:3], expected, atol=1e-12)
+    # The index and the ring (which does not touch) read saturated.
+    estimator.get_saturated_input_port().FixValue(context, [0.0, 1.0, 0.0, 1.0])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    assert update.get_vector(1).value()[0] == Status.SATURATED
+    forces = update.get_vector(0).value().reshape(-1, 3)
+    bounded = SaturationAwareEstimator.build(grasp_in_world()).solve(
+        READINGS[:3], None, [False, True, False])
+    np.testing.assert_allclose(forces[:3], bounded.forces, atol=1e-12)
+    np.testing.assert_array_equal(forces[3], 0.0)
+    _, N = world()
+    normal_forces = np.einsum("ij,ij->i", N[:3], forces[:3])
+    assert bounded.active.tolist() == [False, True, False]
+    assert normal_forces[1] == pytest.approx(READINGS[1], abs=1e-9)   # on its bound, 1.1 N
+    assert np.linalg.norm(forces[:3] - expected) > 0.05               # not extrinsic_qp's
+    np.testing.assert_allclose(np.sum(forces, axis=0), [0, 0, 0.3 * 9.81], atol=1e-9)
+    context.SetDiscreteState(update)
+    np.testing.assert_array_equal(estimator.get_saturated_fingers_output_port().Eval(context),
+                                  [0, 1, 0, 0])
+    # The observable projector is that of the local map.
+    P = _observable(estimator, context)
+    np.testing.assert_allclose(P[:9, :9] @ bounded.reading_map, bounded.reading_map, atol=1e-12)
+
+    # With the plan as prior: exact readings of the plan, the index reading half its load.
+    plan = plan_forces(grasp_in_world(), min_force=1.0)
+    prior = np.zeros((4, 3))
+    prior[:3] = plan.forces
+    readings = np.r_[plan.normal_forces, 0.7] * [1.0, 0.5, 1.0, 1.0]
+    estimates = {}
+    for method in ("saturation_aware", "extrinsic_qp"):
+        system = ForceEstimator(params=ForceEstimatorParams(method=method), object_params=OBJECT)
+        context = system.CreateDefaultContext()
+        fix_contacts(system, context, with_readings=False)
+        system.get_finger_forces_input_port().FixValue(context, readings)
+        system.get_prior_forces_input_port().FixValue(context, prior.ravel())
+        system.get_saturated_input_port().FixValue(context, [0.0, 1.0, 0.0, 0.0])
+        estimates[method], status = system.estimate(context)
+        assert status == Status.SATURATED
+    np.testing.assert_allclose(estimates["saturation_aware"].reshape(-1, 3)[:3], plan.forces,
+                               atol=1e-9)
+    assert np.linalg.norm(estimates["extrinsic_qp"].reshape(-1, 3)[:3] - plan.forces) > 0.2
+
+
+def test_saturation_aware_estimator_falls_back_to_values_when_no_equilibrium_meets_the_bounds():
+    """Three fingers under the object at the COM's height, pushing up: equilibrium fixes
+    each finger's normal force (a third of the weight here). The thumb flagged with a
+    reading above it: no estimate meets the bound, so the update takes every reading as a
+    value ("extrinsic_qp"), still SATURATED, never NaN."""
+    angles = np.deg2rad([90.0, 210.0, 330.0])
+    points = np.c_[0.03 * np.cos(angles), 0.03 * np.sin(angles), np.zeros(3)]
+    points = np.vstack([points, [0, 0, 0.1]])
+    normals = np.array([[0, 0, 1]] * 3 + [[1, 0, 0]], dtype=float)
+    readings = np.array([2.0, 0.9, 0.9, 0.0])
+    estimator = ForceEstimator(params=ForceEstimatorParams(method="saturation_aware"),
+                               object_params=ObjectParams(mass=0.3, com=[0, 0, 0]))
+    context = estimator.CreateDefaultContext()
+    estimator.get_finger_forces_input_port().FixValue(context, readings)
+    estimator.get_contact_points_input_port().FixValue(context, points.ravel())
+    estimator.get_contact_normals_input_port().FixValue(context, normals.ravel())
+    estimator.get_in_contact_input_port().FixValue(context, IN_CONTACT)
+    estimator.get_X_WO_input_port().FixValue(context, RigidTransform())
+    estimator.get_saturated_input_port().FixValue(context, [1.0, 0.0, 0.0, 0.0])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    assert update.get_vector(1).value()[0] == Status.SATURATED
+    forces = update.get_vector(0).value().reshape(-1, 3)
+    contacts = ContactSet(positions=points[:3], normals=normals[:3], friction=0.9, mass=0.3)
+    np.testing.assert_allclose(forces[:3], estimate_forces(contacts, readings[:3],
+                                                           method="extrinsic_qp"), atol=1e-12)
+    np.testing.assert_allclose(forces[:3, 2], 0.3 * 9.81 / 3, atol=1e-9)  # the fixed shares
 
 
 def test_estimator_names_the_grasp_fingers_that_lost_contact():

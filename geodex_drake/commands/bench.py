@@ -1,11 +1,15 @@
-"""``geodex-drake bench planning|sim``: the benchmarks of geodex_drake.bench, as a table
-for people and, with --json, the figures for machines; what is being timed is said on
+"""``geodex-drake bench planning|sim|estimators``: the benchmarks of geodex_drake.bench, as a
+table for people and, with --json, the figures for machines; what is being done is said on
 stderr as it goes (--quiet: not)."""
 
+import argparse
 import json
+import math
 
-from geodex_drake.bench import PAPER_TABLE2, time_planning, time_simulation
-from geodex_drake.commands.options import check_output_file, integer_at_least, positive_float
+from geodex_drake.bench import (CLIP_FRACTION, PAPER_TABLE2, compare_estimators, time_planning,
+                                time_simulation)
+from geodex_drake.commands.options import (check_output_file, integer_at_least, positive_float,
+                                           seed)
 from geodex_drake.scenario import OverridesFromAssignments
 
 
@@ -34,6 +38,33 @@ def add_arguments(parser) -> None:
                      help="override a scenario field, e.g. fingertip_contact.model=point")
     sim.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
     _add_quiet_argument(sim)
+    estimators = sub.add_parser(
+        "estimators", help="estimation errors, nominal and with a saturated finger (issue 16)")
+    estimators.add_argument("--grasps", type=integer_at_least(1), default=500,
+                            help="seeded random 3-5 finger grasps (default: 500)")
+    estimators.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
+    estimators.add_argument("--prior", choices=("plan", "none"), default="plan",
+                            help="every method's prior: the plan (the closed loop's, default) "
+                                 "or none (the paper's eq. 5)")
+    estimators.add_argument("--spread", type=_non_negative_float, default=0.5,
+                            help="how far the true forces stray from the plan, a fraction of "
+                                 "its norm (default: 0.5; 0: the plan)")
+    estimators.add_argument("--min-force", type=_non_negative_float, default=0.5,
+                            help="the planner's minimum normal force [N] (default: 0.5, "
+                                 "Table II)")
+    estimators.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
+    _add_quiet_argument(estimators)
+
+
+def _non_negative_float(text: str) -> float:
+    """An argparse type: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
 
 
 def _add_quiet_argument(parser) -> None:
@@ -49,6 +80,11 @@ def run(args) -> int:
                                scaling_contacts=args.scaling_contacts,
                                scaling_steps=args.scaling_steps, progress=not args.quiet)
         _print_planning(report)
+    elif args.benchmark == "estimators":
+        report = compare_estimators(grasps=args.grasps, seed=args.seed, prior=args.prior,
+                                    spread=args.spread, min_force=args.min_force,
+                                    progress=not args.quiet)
+        _print_estimators(report)
     else:
         report = time_simulation(args.scenario, duration=args.duration,
                                  overrides=OverridesFromAssignments(args.set),
@@ -106,3 +142,31 @@ def _print_planning(report) -> None:
             print(f"{row['contacts']:>9} {row['steps']:>6} {row['socp_s']:>8.4f} s "
                   f"{row['geometric_s']:>8.5f} s {row['geometric_us_per_step']:>8.2f} "
                   f"{row['ratio']:>8.1f}x")
+
+
+def _print_estimators(report) -> None:
+    low, high = (round(100 * f) for f in CLIP_FRACTION)
+    print(f"Estimators on {report['grasps']} seeded random 3-5 finger grasps (seed "
+          f"{report['seed']}), the paper's reading errors, prior: {report['prior']}, true "
+          f"forces up to {report['spread']:g} x ||plan|| from the plan "
+          f"(min force {report['min_force_N']:g} N)")
+    print(f"per-finger error |f_est,i - f_true,i| [N]   {'median':>8} {'p95':>8}")
+    titles = {"nominal": "nominal",
+              "saturated": f"saturated (one finger read at most {low}-{high}% of its load, "
+                           f"flagged)"}
+    for case, rows in report["cases"].items():
+        print(f"  {titles.get(case, case)}:")
+        for method, row in rows.items():
+            print(f"    {method:<38} {row['median_N']:>8.3f} {row['p95_N']:>8.3f}")
+    print("  the flagged finger alone (saturated):")
+    for method, row in report["flagged_finger"].items():
+        print(f"    {method:<38} {row['median_N']:>8.3f} {row['p95_N']:>8.3f}")
+    acceptance = report["acceptance"]
+    print(f"saturation_aware / projection, p95: saturated "
+          f"{acceptance['saturated_p95_ratio']:.3f} (goal {acceptance['saturated_goal']}: "
+          f"{'met' if acceptance['saturated_met'] else 'NOT met'}), nominal "
+          f"{acceptance['nominal_p95_ratio']:.3f} (goal {acceptance['nominal_goal']}: "
+          f"{'met' if acceptance['nominal_met'] else 'NOT met'})")
+    timing = report["estimate_us"]["saturated"]
+    print("time a call, saturated case: " + ", ".join(
+        f"{method} {us:.0f} us" for method, us in timing.items()))

@@ -12,8 +12,10 @@ See ../shared/notes/paper_math.md for where this reading departs from the paper.
 from geodex_drake.geometry.constraints import FAMILIES, ConstraintSet, tangent_bases
 from geodex_drake.geometry.contacts import ContactSet, ContactTrajectory, same_contacts, skew
 from geodex_drake.geometry.ellipsoid import TrustEllipsoid, confidence_scale, coverage
-from geodex_drake.geometry.estimation import (METHODS, EstimatorCache, LinearEstimator,
-                                              estimate_forces)
+from geodex_drake.geometry.estimation import (LINEAR_METHODS, METHODS, EstimatorCache,
+                                              InfeasibleBoundsError, LinearEstimator,
+                                              SaturationAwareEstimate, SaturationAwareEstimator,
+                                              check_saturated, estimate_forces)
 from geodex_drake.geometry.fe_plane import DegenerateContactsError, FEPlane
 from geodex_drake.geometry.lp import LPError, LPResult, solve_lp
 from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_trajectory,
@@ -21,10 +23,12 @@ from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_tr
 from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblem
 
 __all__ = [
-    "FAMILIES", "METHODS", "OBJECTIVES",
+    "FAMILIES", "LINEAR_METHODS", "METHODS", "OBJECTIVES",
     "ConstraintSet", "ContactSet", "ContactTrajectory", "DegenerateContactsError", "EstimatorCache",
-    "FEPlane", "LPError", "LPResult", "LinearEstimator", "Plan", "PlanningError", "RobustProblem",
+    "FEPlane", "InfeasibleBoundsError", "LPError", "LPResult", "LinearEstimator", "Plan",
+    "PlanningError", "RobustProblem", "SaturationAwareEstimate", "SaturationAwareEstimator",
     "TrajectoryPlan", "TrustEllipsoid",
-    "confidence_scale", "coverage", "estimate_forces", "plan_forces", "plan_trajectory",
-    "plan_trajectory_arrays", "same_contacts", "skew", "solve_lp", "tangent_bases",
+    "check_saturated", "confidence_scale", "coverage", "estimate_forces", "plan_forces",
+    "plan_trajectory", "plan_trajectory_arrays", "same_contacts", "skew", "solve_lp",
+    "tangent_bases",
 ]

@@ -6,8 +6,8 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from geodex_drake.geometry import DegenerateContactsError, EstimatorCache
-from geodex_drake.geometry.estimation import METHODS
+from geodex_drake.geometry import (METHODS, DegenerateContactsError, EstimatorCache,
+                                   InfeasibleBoundsError)
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
                                          check_positive, make_contact_set, scatter_forces,
@@ -20,8 +20,10 @@ PRIORS = ("plan", "none")
 @dc.dataclass
 class ForceEstimatorParams:
     """method: "projection" (paper eq. 5), "normal_consistent", "extrinsic_qp" (paper
-    Problem 2) or "raw" (the readings along the measured normals, f_i = m_i n_i, with
-    no equilibrium: the baseline). extrinsic_weight: w of "extrinsic_qp".
+    Problem 2), "saturation_aware" ("extrinsic_qp" that takes a saturated finger's
+    reading as a lower bound of its normal force; the `saturated` input says which) or
+    "raw" (the readings along the measured normals, f_i = m_i n_i, with no equilibrium:
+    the baseline). extrinsic_weight: w of "extrinsic_qp" and "saturation_aware".
     prior: what fills in the parts no reading measures (geometry.estimation): "plan",
     the prior_forces_W input (the planned forces; the station connects them), or
     "none", zero (the paper's eq. 5, biased away from the plan: README "The closed
@@ -63,7 +65,9 @@ class ForceEstimator(ContactInputs, LeafSystem):
     X_WO: the object's pose in W (RigidTransform; motion capture on hardware, the plant
         in simulation), which places its COM.
     saturated: (4,) 1 where a fingertip's reading is saturated (TactileSensorModel's
-        `saturated`), else 0. Optional: unconnected, no finger is saturated.
+        `saturated`), else 0; with method "saturation_aware", that reading is a lower
+        bound of the finger's normal force [N], not a value. Optional: unconnected, no
+        finger is saturated.
     prior_forces_W: (3 (4 + num_extrinsic),) forces ON the object in W [N], laid out as
         estimated_forces_W (the planner's desired_forces_W), for what the readings do not
         measure (params.prior "plan"). Optional: unconnected, or with prior "none", zero.
@@ -79,12 +83,19 @@ class ForceEstimator(ContactInputs, LeafSystem):
             for both, the output is the raw readings along the normals, so that a
             controller does not push a lone finger ever harder against a zero estimate;
         SATURATED: a touching grasp finger's reading is saturated (saturated_fingers says
-            which); the estimate is produced as for OK, but from a reading below that
-            finger's load by an unknown amount, so it is not to be trusted;
+            which). With method "saturation_aware" the estimate takes each such reading
+            as a lower bound (n_i . f_i >= m_i; geometry.SaturationAwareEstimator), the
+            prior filling that finger's normal force as it fills the unmeasured parts;
+            with the other methods it takes the reading as a value, below that finger's
+            load by an unknown amount, so the estimate is not to be trusted;
         OK.
         TOO_FEW_CONTACTS and DEGENERATE come first: there is no estimate to qualify.
     saturated_fingers: (4,) 1 for each touching grasp finger whose `saturated` input is 1,
-        else 0 (whatever the status).
+        else 0 (whatever the status). With method "saturation_aware" these are the fingers
+        whose readings the estimate took as lower bounds, save in an update where no
+        equilibrium force meets those bounds (InfeasibleBoundsError: the contacts, COM or
+        readings are wrong): then the estimate takes every reading as a value, as
+        "extrinsic_qp" does, and the flags still name the saturated fingers.
     missing_fingers: (4,) 1 for each grasp finger that does not touch (in_contact 0: a
         contact lost, or not yet made), else 0 (touching, or not in the grasp).
     observable_W: (12 * 12,) row-major, the orthogonal projector P onto the finger forces
@@ -94,15 +105,18 @@ class ForceEstimator(ContactInputs, LeafSystem):
         squeeze between two fingers on one face, along the face) never shows in the
         estimate; a controller that acts on P (f_des - f_est) does not wind up on it. For
         the raw readings (and the TOO_FEW_CONTACTS / DEGENERATE fallback) K is the
-        touching fingers' normals, so P is n n^T per finger: the normal components.
-        Zero for the fingers that do not touch.
+        touching fingers' normals, so P is n n^T per finger: the normal components. With
+        "saturation_aware", K is the local map at these readings (piecewise affine:
+        SaturationAwareEstimate.reading_map). Zero for the fingers that do not touch.
 
     The estimate is recomputed every `period` from the inputs and held in discrete state.
-    Its affine map (a LinearEstimator, K and b of f = K m + b) is precomputed per contact
-    configuration: an EstimatorCache rebuilds it only when the ContactSet made from the
-    inputs (positions, normals, COM, ...; not the readings) differs in value from the
-    last one. The cache is a memo keyed on those values, not state: the output is a
-    function of the inputs alone, whatever the context and the order of evaluation.
+    Its affine map (a LinearEstimator, K and b of f = K m + b; for "saturation_aware", a
+    SaturationAwareEstimator, which also solves the bounds' small QP at each update) is
+    precomputed per contact configuration: an EstimatorCache rebuilds it only when the
+    ContactSet made from the inputs (positions, normals, COM, ...; not the readings)
+    differs in value from the last one. The cache is a memo keyed on those values, not
+    state: the output is a function of the inputs alone, whatever the context and the
+    order of evaluation.
     """
 
     def __init__(self, *, params: ForceEstimatorParams, object_params: ObjectParams,
@@ -182,8 +196,8 @@ class ForceEstimator(ContactInputs, LeafSystem):
                 n_i, n_i)
         if len(touching) < 2:
             return raw, Status.TOO_FEW_CONTACTS, raw_observable
-        ok = (Status.SATURATED if self._saturated_fingers(context, touching).any()
-              else Status.OK)
+        saturated = self._saturated_fingers(context, touching)[touching] > 0.5
+        ok = Status.SATURATED if saturated.any() else Status.OK
         if self._params.method == "raw":
             return raw, ok, raw_observable
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,
@@ -192,9 +206,17 @@ class ForceEstimator(ContactInputs, LeafSystem):
             estimator = self._estimators.estimator(contacts)
         except DegenerateContactsError:
             return raw, Status.DEGENERATE, raw_observable
-        forces = estimator.estimate(readings[touching], self._prior_forces(context, touching))
+        prior = self._prior_forces(context, touching)
+        if self._params.method == "saturation_aware":
+            try:
+                solved = estimator.solve(readings[touching], prior, saturated)
+                forces, K = solved.forces, solved.reading_map
+            except InfeasibleBoundsError:  # the readings as values (saturated_fingers)
+                forces, K = estimator.linear.estimate(readings[touching], prior), estimator.K
+        else:
+            forces, K = estimator.estimate(readings[touching], prior), estimator.K
         return (scatter_forces(forces, touching, self._num_extrinsic), ok,
-                _finger_projector(estimator.K[:3 * len(touching)], touching))
+                _finger_projector(K[:3 * len(touching)], touching))
 
     def _prior_forces(self, context, touching):
         """The prior at the touching fingers, then the extrinsic contacts, (k + E, 3) [N];
