@@ -141,7 +141,10 @@ def test_the_command_prints_table_iii_and_writes_the_records(local_run):
     lines = result.stdout.splitlines()
     assert lines[0] == "wrench_grasp (seeds 3-4):"
     assert lines[1].split()[:3] == ["feedback", "success", "95%"]
-    assert [line.split()[0] for line in lines[2:]] == ["estimated", "raw"]
+    assert [line.split()[0] for line in lines[2:4]] == ["estimated", "raw"]
+    # 0.3 s runs end before the wrench's judged window (lift_end 6 s): said, not hidden.
+    assert lines[4:] == ["note: 4 trial(s) ended before the judged window (metrics.lift_end) "
+                         "and count as failures: their success is not judged"]
     assert (document["scenario"], document["seed"]) == ("wrench_grasp", 3)
     assert document["overrides"] == SHORT_OVERRIDES
     assert document["command"] == shlex.join([  # for the report
