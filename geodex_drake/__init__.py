@@ -18,6 +18,7 @@ _LAZY_EXPORTS = {
     "ForceEstimatorParams": "geodex_drake.systems.force_estimator",
     "ForcePlanner": "geodex_drake.systems.force_planner",
     "ForcePlannerParams": "geodex_drake.systems.force_planner",
+    "ContactUncertaintyParams": "geodex_drake.systems.force_planner",
     "AdmittanceController": "geodex_drake.systems.admittance",
     "AdmittanceParams": "geodex_drake.systems.admittance",
 }

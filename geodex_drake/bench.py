@@ -12,7 +12,8 @@ the geometric planner's cost as the contacts (2 to 16, at 300 steps) and the
 steps (100 to 3000, 3 contacts) grow. `time_simulation` is a scenario's real-time
 factor and the split of its wall time between the systems. `compare_estimators` is not a
 timing: the estimators' errors on random grasps with the paper's reading errors, nominal
-and with a saturated finger (issue 16).
+and with a saturated finger (issue 16); nor is `compare_contact_uncertainty`, what a plan
+robust to contact uncertainty costs in normal force.
 
 Geometric columns: "geometric" is `plan_trajectory_arrays` (the plans as stacked
 arrays, a step's Plan made on demand), "list" is `plan_trajectory` (a list of
@@ -36,8 +37,8 @@ from importlib.metadata import version
 
 import numpy as np
 
-from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateContactsError,
-                                   FEPlane, LinearEstimator, PlanningError,
+from geodex_drake.geometry import (ContactSet, ContactTrajectory, ContactUncertainty,
+                                   DegenerateContactsError, FEPlane, LinearEstimator, PlanningError,
                                    SaturationAwareEstimator, estimate_forces, plan_forces,
                                    plan_trajectory, plan_trajectory_arrays)
 from geodex_drake.geometry.examples import (SHAPES, TABLE2_OBJECT, TABLE2_PLANNER,
@@ -513,3 +514,60 @@ def _finger_readings(rng, normal_forces, sensor) -> np.ndarray:
     taxels = offset_finger_readings(taxels, offsets, loaded,
                                     sensor.saturation if sensor.enable_saturation else None)
     return taxels.sum(axis=1)
+
+
+def compare_contact_uncertainty(*, grasps: int = 500, seed: int = 0, position: float = 0.002,
+                                normal: float = math.radians(5.0), size: float = 0.04) -> dict:
+    """What planning for contact uncertainty (issue 16) costs: the total normal force of
+    the plan robust to `position` [m] and `normal` [rad] against the plain plan, on seeded
+    random grasps (3-5 fingers on spheres, cylinders and boxes of half-size `size` [m], the
+    Table II object and planner, COM offset up to 0.3 of the size, gravity tilted up to
+    0.6 rad). On the sphere and the cylinder a position error turns the normal by up to
+    position / size (their curvature); on a box's face it does not.
+
+    Returns (JSON-ready): the ratio's median, p95, p99 and max over the grasps both plan
+    (the largest come from grasps near the edge of feasibility);
+    counts of grasps both plan (planned), that only the plain plan holds (uncertain_only
+    _infeasible) and that neither holds or whose contacts are degenerate (skipped); the
+    median largest torque a position error leaves (`ContactUncertainty.torque_bound`)
+    [N*m] against the weight times the size; and the median time a plan [us], each way.
+    """
+    if int(grasps) != grasps or grasps < 1:
+        raise ValueError(f"grasps must be an integer >= 1, got {grasps!r}")
+    rng = np.random.default_rng(seed)
+    ratios, torques, counts = [], [], dict(planned=0, uncertain_only_infeasible=0, skipped=0)
+    seconds = {"plain": [], "uncertain": []}
+    for _ in range(int(grasps)):
+        shape = SHAPES[int(rng.integers(len(SHAPES)))]
+        contacts = random_grasp(rng, num_fingers=int(rng.integers(3, 6)), shape=shape,
+                                size=size, com_offset=0.3, gravity_tilt=0.6, **TABLE2_OBJECT)
+        uncertainty = ContactUncertainty(position=position, normal=normal,
+                                         curvature=0.0 if shape == "box" else 1.0 / size)
+        plans = {}
+        for name, value in (("plain", None), ("uncertain", uncertainty)):
+            start = time.perf_counter()
+            try:
+                plans[name] = plan_forces(contacts, contact_uncertainty=value, **TABLE2_PLANNER)
+            except (PlanningError, DegenerateContactsError):
+                plans[name] = None
+            seconds[name].append(time.perf_counter() - start)
+        if plans["plain"] is None:
+            counts["skipped"] += 1
+        elif plans["uncertain"] is None:
+            counts["uncertain_only_infeasible"] += 1
+        else:
+            counts["planned"] += 1
+            ratios.append(plans["uncertain"].total_normal_force
+                          / plans["plain"].total_normal_force)
+            torques.append(float(uncertainty.torque_bound(contacts, plans["uncertain"].forces)))
+    weight_size = TABLE2_OBJECT["mass"] * 9.81 * size
+    ratios = np.array(ratios) if ratios else np.full(1, np.nan)
+    return {"benchmark": "contact_uncertainty", "grasps": int(grasps), "seed": seed,
+            "position_m": position, "normal_rad": normal, "size_m": size, **counts,
+            "cost_ratio_median": float(np.median(ratios)),
+            "cost_ratio_p95": float(np.percentile(ratios, 95)),
+            "cost_ratio_p99": float(np.percentile(ratios, 99)),
+            "cost_ratio_max": float(np.max(ratios)),
+            "torque_bound_median_Nm": float(np.median(torques)) if torques else math.nan,
+            "weight_times_size_Nm": weight_size,
+            "plan_us_median": {name: 1e6 * statistics.median(s) for name, s in seconds.items()}}

@@ -33,6 +33,16 @@ def test_overrides_from_yaml_dict_and_assignments():
     assert scenario.tactile.enable_noise is False
 
 
+def test_contact_uncertainty_is_set_with_nested_assignments():
+    overrides = OverridesFromAssignments(["planner.contact_uncertainty.position=0.002",
+                                          "planner.contact_uncertainty.normal=0.087"])
+    scenario = LoadScenario(scenario_name="wrench_grasp", overrides=overrides)
+    uncertainty = scenario.planner.contact_uncertainty
+    assert (uncertainty.position, uncertainty.normal, uncertainty.curvature) == (0.002, 0.087, 0.0)
+    plain = LoadScenario(scenario_name="wrench_grasp").planner.contact_uncertainty
+    assert (plain.position, plain.normal, plain.curvature) == (0.0, 0.0, 0.0)
+
+
 @pytest.mark.parametrize("name, overrides, pattern", [
     ("hammer_grasp", "{}", r"unknown scenario 'hammer_grasp'; known: .*wrench_grasp"),
     ("wrench_grasp", "{planner: {min_forse: 1.0}}", r"cannot set planner.min_forse.*unknown"),
@@ -47,6 +57,10 @@ def test_overrides_from_yaml_dict_and_assignments():
      r"ForcePlannerParams.edges=8 is not supported with solver='socp'"),
     ("cube_pivot", "{planner: {solver: socp}}",
      r"ForcePlannerParams.solver='socp' is not supported with a trajectory"),
+    ("wrench_grasp", "{planner: {contact_uncertainty: {normal: -0.1}}}",
+     r"ForcePlannerParams.contact_uncertainty.normal must be a finite number >= 0, got -0.1"),
+    ("wrench_grasp", "{planner: {contact_uncertainty: {spread: 0.1}}}",
+     r"cannot set planner.contact_uncertainty.spread"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):

@@ -6,10 +6,10 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
-from geodex_drake import (AdmittanceController, AdmittanceParams, ForceEstimator,
-                          ForceEstimatorParams, ForcePlanner, ForcePlannerParams)
+from geodex_drake import (AdmittanceController, AdmittanceParams, ContactUncertaintyParams,
+                          ForceEstimator, ForceEstimatorParams, ForcePlanner, ForcePlannerParams)
 from geodex_drake.geometry import (ContactSet, LinearEstimator, SaturationAwareEstimator,
-                                   estimate_forces, plan_forces)
+                                   estimate_forces, plan_forces, plan_trajectory_arrays)
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models import AddGeodexPlant
 from geodex_drake.systems.common import ObjectParams, Status
@@ -463,6 +463,34 @@ def test_planner_outputs_are_the_geometry_plan(solver):
         assert margin == pytest.approx(plan.min_margin)
 
 
+def test_planner_with_contact_uncertainty_is_the_geometry_s_uncertain_plan():
+    uncertainty = ContactUncertaintyParams(position=0.002, normal=np.radians(5), curvature=25.0)
+    planner = ForcePlanner(params=ForcePlannerParams(contact_uncertainty=uncertainty),
+                           object_params=OBJECT)
+    context = planner.CreateDefaultContext()
+    fix_contacts(planner, context, with_readings=False)
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    assert planner.get_status_output_port().Eval(context)[0] == Status.OK
+    desired = planner.get_desired_forces_output_port().Eval(context).reshape(-1, 3)
+    contacts = grasp_in_world()
+    plan = plan_forces(contacts, contact_uncertainty=dict(position=0.002, normal=np.radians(5),
+                                                          curvature=25.0))
+    np.testing.assert_allclose(desired[:3], plan.forces, atol=1e-12)
+    assert planner.get_margin_output_port().Eval(context)[0] == pytest.approx(plan.min_margin)
+    assert plan.total_normal_force > plan_forces(contacts).total_normal_force
+    # Too much uncertainty for the fingers' friction, or for the SOCP, is refused.
+    with pytest.raises(ValueError, match=r"contact_uncertainty=.* leaves no friction cone: "
+                                         r"normal \+ curvature \* position = 0.8 rad"):
+        ForcePlanner(params=ForcePlannerParams(contact_uncertainty=ContactUncertaintyParams(
+            normal=0.8)), object_params=OBJECT)
+    with pytest.raises(ValueError, match=r"contact_uncertainty=.* is not supported with "
+                                         r"solver='socp'"):
+        ForcePlannerParams(solver="socp", contact_uncertainty=uncertainty).check()
+    with pytest.raises(ValueError, match=r"contact_uncertainty.normal must be a finite number "
+                                         r">= 0, got -0.1"):
+        ForcePlannerParams(contact_uncertainty=ContactUncertaintyParams(normal=-0.1)).check()
+
+
 def test_planner_replans_only_when_contacts_move():
     planner = ForcePlanner(params=ForcePlannerParams(replan_distance=0.002), object_params=OBJECT)
     context = planner.CreateDefaultContext()
@@ -527,6 +555,21 @@ def test_planner_trajectory_mode_follows_the_planned_steps():
     context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
     np.testing.assert_array_equal(planner.get_desired_forces_output_port().Eval(context),
                                   desired[1])
+
+
+def test_planner_trajectory_mode_plans_the_contact_uncertainty_at_the_fingers_only():
+    uncertainty = ContactUncertaintyParams(normal=0.05)
+    params = ForcePlannerParams(fingers=["thumb", "index"], contact_uncertainty=uncertainty)
+    planner = ForcePlanner(params=params, object_params=CUBE, num_extrinsic=2,
+                           trajectory=cube_pivot_contacts())
+    _, desired, _, status = planner.schedule
+    assert np.all(status == Status.OK)
+    steps = cube_pivot_contacts().contact_trajectory(
+        finger_friction=0.8, extrinsic_friction=0.6, sigma=0.5, mass=0.15,
+        torque_tolerance=CUBE.torque_tolerance)
+    expected = plan_trajectory_arrays(steps, contact_uncertainty=dict(normal=[0.05, 0.05, 0, 0]))
+    np.testing.assert_allclose(desired.reshape(3, -1, 3)[:, [0, 1, 4, 5]], expected.forces,
+                               atol=1e-12)
 
 
 def test_planner_honours_edges():

@@ -5,6 +5,9 @@
                           com=c, gravity=(0, 0, -9.81))
     f_est = estimate_forces(contacts, measured, method="projection")   # (n, 3) [N]
     plan = plan_forces(contacts, min_force=0.5, edges=12)              # plan.forces (n, 3)
+    # robust to contact normals 5 deg off and points 2 mm off on a 4 cm sphere as well:
+    plan = plan_forces(contacts, contact_uncertainty=dict(normal=np.radians(5),
+                                                          position=0.002, curvature=25.0))
 
 See ../shared/notes/paper_math.md for where this reading departs from the paper.
 """
@@ -21,13 +24,14 @@ from geodex_drake.geometry.lp import LPError, LPResult, solve_lp
 from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_trajectory,
                                             plan_trajectory_arrays)
 from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblem
+from geodex_drake.geometry.uncertainty import ContactUncertainty
 
 __all__ = [
     "FAMILIES", "LINEAR_METHODS", "METHODS", "OBJECTIVES",
-    "ConstraintSet", "ContactSet", "ContactTrajectory", "DegenerateContactsError", "EstimatorCache",
-    "FEPlane", "InfeasibleBoundsError", "LPError", "LPResult", "LinearEstimator", "Plan",
-    "PlanningError", "RobustProblem", "SaturationAwareEstimate", "SaturationAwareEstimator",
-    "TrajectoryPlan", "TrustEllipsoid",
+    "ConstraintSet", "ContactSet", "ContactTrajectory", "ContactUncertainty",
+    "DegenerateContactsError", "EstimatorCache", "FEPlane", "InfeasibleBoundsError", "LPError",
+    "LPResult", "LinearEstimator", "Plan", "PlanningError", "RobustProblem",
+    "SaturationAwareEstimate", "SaturationAwareEstimator", "TrajectoryPlan", "TrustEllipsoid",
     "check_saturated", "confidence_scale", "coverage", "estimate_forces", "plan_forces",
     "plan_trajectory", "plan_trajectory_arrays", "same_contacts", "skew", "solve_lp",
     "tangent_bases",

@@ -11,6 +11,8 @@ Families of rows, in this order:
   the pyramid already implies);
 - max_force: -n . f >= -f_max for fingers, if a maximum normal force is given (the
   sensor's calibrated range, or what the finger can push).
+With contact-normal uncertainty the friction coefficient and the bounds are tightened
+(`uncertainty`); the rows keep their meaning and order.
 Row r means the same constraint for every configuration of the same contacts,
 which is what lets a trajectory warm-start each step from the previous one's rows.
 """
@@ -23,6 +25,7 @@ import functools
 import numpy as np
 
 from geodex_drake.geometry.checks import MAX_EDGES, MAX_FORCE_N, integer, real
+from geodex_drake.geometry.uncertainty import tightened
 
 FAMILIES = ("friction", "min_force", "max_force")
 FRICTION, MIN_FORCE, MAX_FORCE = range(3)
@@ -45,11 +48,25 @@ class RowLayout:
 
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
-              max_force: float | None = None) -> "RowLayout":
-        """The rows of contacts of these kinds and friction (the same for every step)."""
+              max_force: float | None = None, normal_bounds=None) -> "RowLayout":
+        """The rows of contacts of these kinds and friction (the same for every step).
+
+        normal_bounds: None, or (n,) the largest angle of each contact's true normal from
+        its given one [rad] (`uncertainty.ContactUncertainty.normal_bounds`): the friction
+        and normal-force rows are then tightened so that they hold for every such normal
+        (`uncertainty.tightened`)."""
         min_force, edges, max_force = check_planner_arguments(min_force, edges, max_force)
-        return _layout(tuple(contacts.is_finger.tolist()), tuple(contacts.friction.tolist()),
-                       min_force, edges, max_force)
+        is_finger = tuple(contacts.is_finger.tolist())
+        if normal_bounds is None or not np.any(normal_bounds > 0):
+            n_f = contacts.num_fingers
+            return _layout(is_finger, tuple(contacts.friction.tolist()), (min_force,) * n_f,
+                           edges, None if max_force is None else (-max_force,) * n_f)
+        friction, lower, upper = tightened(contacts.friction, normal_bounds)
+        fingers = contacts.is_finger
+        return _layout(is_finger, tuple(friction.tolist()),
+                       tuple((min_force / lower[fingers]).tolist()), edges,
+                       None if max_force is None else
+                       tuple((-max_force / upper[fingers]).tolist()))
 
     @property
     def num_rows(self) -> int:
@@ -69,8 +86,10 @@ class RowLayout:
 
 
 @functools.lru_cache(maxsize=64)
-def _layout(is_finger: tuple, friction: tuple, min_force: float, edges: int,
-            max_force: float | None) -> RowLayout:
+def _layout(is_finger: tuple, friction: tuple, min_bounds: tuple, edges: int,
+            max_bounds: tuple | None) -> RowLayout:
+    """The rows; min_bounds and max_bounds (or None) are the fingers' bounds d_r of the
+    min-force and max-force rows (f_min and -f_max, or tightened ones)."""
     n = len(is_finger)
     fingers = np.flatnonzero(is_finger)
     theta = 2.0 * np.pi * np.arange(edges) / edges
@@ -81,12 +100,12 @@ def _layout(is_finger: tuple, friction: tuple, min_force: float, edges: int,
     normal[:, 0] = 1.0
     K, contact, family = [friction_rows, normal], [np.repeat(np.arange(n), edges), fingers], \
         [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
-    bounds = [np.zeros(n * edges), np.full(len(fingers), min_force)]
-    if max_force is not None:
+    bounds = [np.zeros(n * edges), np.array(min_bounds)]
+    if max_bounds is not None:
         K.append(-normal)
         contact.append(fingers)
         family.append(np.full(len(fingers), MAX_FORCE))
-        bounds.append(np.full(len(fingers), -max_force))
+        bounds.append(np.array(max_bounds))
     arrays = [np.concatenate(a) for a in (contact, family, bounds, K)]
     for array in arrays:
         array.setflags(write=False)

@@ -28,6 +28,12 @@ in Python except where those rows change:
   (`ContactSet.net_wrench`), independently of the FE-plane it was planned on;
 - infeasible steps raise (or report) a PlanningError naming the binding constraint
   families and the best reachable margin (by HiGHS).
+
+With `contact_uncertainty` (issue 16) the same LPs are solved with tightened friction
+and normal-force rows, robust to every contact normal within the given bounds as well
+as to every trusted reading error; `uncertainty` derives them and says what is
+guaranteed (the cones and force bounds) and what is not (equilibrium at moved contact
+positions).
 """
 
 from __future__ import annotations
@@ -52,7 +58,8 @@ EQUILIBRIUM_TOLERANCE = 1e-9
 
 def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12,
                 objective: str = "min_normal_force", confidence: float | None = None,
-                max_force: float | None = None, warm_start=None) -> Plan:
+                max_force: float | None = None, contact_uncertainty=None,
+                warm_start=None) -> Plan:
     """The robust force plan for one contact configuration.
 
     Args:
@@ -63,23 +70,34 @@ def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12
         confidence: None for the paper's 1 sigma ellipsoid, or the probability the
             ellipsoid should hold (see `ellipsoid.confidence_scale`).
         max_force: optional largest normal force a finger may apply [N].
+        contact_uncertainty: None (the contacts are exact), or how far the true normals
+            and positions may be from the given ones: a `ContactUncertainty` or a
+            mapping {position [m], normal [rad], curvature [1/m]}, each a scalar or one
+            per contact. The plan then holds the friction cones and the normal-force
+            bounds for every normal within normal + curvature * position of the given
+            one, at every trusted reading error (`uncertainty` says what is and is not
+            guaranteed).
         warm_start: constraint rows (e.g. a previous plan's `active_rows` for the
             same kind of contact set) to start the LP from.
     Raises:
-        PlanningError: no plan is robust to the trusted measurement errors.
+        PlanningError: no plan is robust to the trusted measurement errors (and the
+            contact uncertainty).
         DegenerateContactsError: the contacts cannot balance the weight.
+        ValueError: a bad argument (it is named), e.g. a contact uncertainty whose
+            normal bound reaches the friction angle atan(friction).
     """
     if not isinstance(contacts, ContactSet):
         raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
     trajectory = ContactTrajectory.from_contact_sets([contacts])
-    return _plan_run(trajectory, _options(min_force, edges, max_force, confidence), objective,
+    return _plan_run(trajectory, _options(min_force, edges, max_force, confidence,
+                                          contact_uncertainty), objective,
                      "raise", warm_start=warm_start)[0]
 
 
 def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_force: float = 0.5,
                     edges: int = 12, objective: str = "min_normal_force",
                     confidence: float | None = None, max_force: float | None = None,
-                    errors: str = "raise") -> list[Plan | Exception]:
+                    contact_uncertainty=None, errors: str = "raise") -> list[Plan | Exception]:
     """Robust plans for a sequence of contact configurations.
 
     Args:
@@ -93,7 +111,7 @@ def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_forc
     it is `list(plan_trajectory_arrays(...))`.
     """
     _check_options(objective, errors)
-    options = _options(min_force, edges, max_force, confidence)
+    options = _options(min_force, edges, max_force, confidence, contact_uncertainty)
     plans = []
     for trajectory in _trajectories(steps):
         plans.extend(_plan_run(trajectory, options, objective, errors, offset=len(plans)))
@@ -103,7 +121,7 @@ def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_forc
 def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
                            min_force: float = 0.5, edges: int = 12,
                            confidence: float | None = None, max_force: float | None = None,
-                           errors: str = "raise") -> "TrajectoryPlan":
+                           contact_uncertainty=None, errors: str = "raise") -> "TrajectoryPlan":
     """Minimum-normal-force robust plans for a trajectory, as a `TrajectoryPlan`:
     the plans of `plan_trajectory` as stacked arrays, a step's Plan made on demand.
 
@@ -115,8 +133,8 @@ def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
     _check_options("min_normal_force", errors)
     if not isinstance(steps, ContactTrajectory):
         steps = ContactTrajectory.from_contact_sets(_contact_sets(steps))
-    return _plan_arrays(RobustProblems(steps, **_options(min_force, edges, max_force, confidence)),
-                        errors)
+    options = _options(min_force, edges, max_force, confidence, contact_uncertainty)
+    return _plan_arrays(RobustProblems(steps, **options), errors)
 
 
 class TrajectoryPlan(Sequence):
@@ -192,8 +210,9 @@ class TrajectoryPlan(Sequence):
                 f"objective={self.objective!r})")
 
 
-def _options(min_force, edges, max_force, confidence) -> dict:
-    return dict(min_force=min_force, edges=edges, max_force=max_force, confidence=confidence)
+def _options(min_force, edges, max_force, confidence, contact_uncertainty) -> dict:
+    return dict(min_force=min_force, edges=edges, max_force=max_force, confidence=confidence,
+                contact_uncertainty=contact_uncertainty)
 
 
 def _check_options(objective, errors):

@@ -14,7 +14,8 @@ normal force, is cost . c plus a constant.
 FE-planes (`fe_plane.fe_plane_groups`), the rows from each contact's frame applied
 to the plane's basis once, F_i B_i (3 x d) (a row of contact i is K_r F_i B_i,
 `constraints.RowLayout`), the ellipsoid's reach against each row, and the cost.
-`RobustProblems.problem(t)` is one step's problem as a `RobustProblem`.
+`RobustProblems.problem(t)` is one step's problem as a `RobustProblem`. With contact
+uncertainty the rows are tightened (`uncertainty`) and nothing else changes.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from geodex_drake.geometry.ellipsoid import TrustEllipsoid, confidence_scale
 from geodex_drake.geometry.fe_plane import FEPlane, fe_plane_groups
 from geodex_drake.geometry.lp import (OPTIMAL, UNBOUNDED, LPError, complete_basis, lp_tolerance,
                                       solve_lp)
+from geodex_drake.geometry.uncertainty import ContactUncertainty
 
 OBJECTIVES = ("min_normal_force", "max_margin", "min_norm")
 
@@ -129,16 +131,21 @@ class RobustProblems:
     Attributes: layout (the rows, `RowLayout`), row_norms (m,), normals (T, n, 3),
     fingers, sigma (n_f,), scale, groups (list of Group by dimension), errors
     ({step: DegenerateContactsError}), where (T,) the group of each step (-1 for an
-    error) and position (T,) its index in its group.
+    error) and position (T,) its index in its group, normal_bounds ((n,) [rad], or None
+    without contact uncertainty; `uncertainty`).
     """
 
     def __init__(self, trajectory, *, min_force: float = 0.5, edges: int = 12,
                  max_force: float | None = None, confidence: float | None = None,
-                 tolerance: float = 1e-9):
+                 contact_uncertainty=None, tolerance: float = 1e-9):
         self.trajectory = trajectory
         self._directions = None
+        uncertainty = ContactUncertainty.of(contact_uncertainty)
+        bounds = None if uncertainty is None else uncertainty.normal_bounds(trajectory)
+        self.normal_bounds = bounds if bounds is not None and np.any(bounds > 0) else None
         layout = self.layout = RowLayout.build(trajectory, min_force=min_force, edges=edges,
-                                               max_force=max_force)
+                                               max_force=max_force,
+                                               normal_bounds=self.normal_bounds)
         T, n = trajectory.num_steps, trajectory.num_contacts
         self.num_steps, self.num_contacts = T, n
         self.row_norms = layout.row_norms
@@ -228,7 +235,7 @@ class RobustProblems:
         return RobustProblem(plane=self.plane(step), constraints=self.constraints(step),
                              ellipsoid=self.ellipsoid(step), C_fe=C_fe, h=h,
                              row_norms=self.row_norms, normals=self.normals[step], cost=cost,
-                             tol=float(group.tol[k]))
+                             tol=float(group.tol[k]), normal_bounds=self.normal_bounds)
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -246,15 +253,18 @@ class RobustProblem:
     normals: np.ndarray     # (n, 3)
     cost: np.ndarray        # (d,)
     tol: float = 1e-9       # the LP certificate's tolerance [N]
+    normal_bounds: np.ndarray | None = None  # (n,) [rad]: the rows are tightened for them
 
     @classmethod
     def build(cls, contacts, *, min_force: float = 0.5, edges: int = 12,
-              max_force: float | None = None, confidence: float | None = None):
+              max_force: float | None = None, confidence: float | None = None,
+              contact_uncertainty=None):
         """The problem of one ContactSet; raises DegenerateContactsError if its
         contacts cannot balance the weight."""
         return RobustProblems(ContactTrajectory.from_contact_sets([contacts]),
                               min_force=min_force, edges=edges, max_force=max_force,
-                              confidence=confidence).problem(0)
+                              confidence=confidence,
+                              contact_uncertainty=contact_uncertainty).problem(0)
 
     def margins(self, center) -> np.ndarray:
         """Worst-case margin of every row at this centre [N]."""
@@ -288,9 +298,12 @@ class RobustProblem:
                 f"are numerically degenerate", best_margin=None)
         families = tuple(dict.fromkeys(FAMILIES[self.constraints.family[r]] for r in binding))
         description = self.constraints.describe_rows(binding)
+        note = "" if self.normal_bounds is None else (
+            f" (tightened for contact normals up to {np.degrees(self.normal_bounds.max()):.3g} "
+            f"deg off, the contact uncertainty)")
         return PlanningError(
             f"no force plan keeps the whole trust ellipsoid (scale {self.ellipsoid.scale:.3g} "
-            f"sigma) inside the constraints: the best reachable worst-case margin is "
+            f"sigma) inside the constraints{note}: the best reachable worst-case margin is "
             f"{margin:.4g} N, bound by {description}",
             binding=families, best_margin=margin, description=description)
 

@@ -6,8 +6,8 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from geodex_drake.geometry import (OBJECTIVES, DegenerateContactsError, PlanningError,
-                                   confidence_scale, plan_forces, plan_trajectory)
+from geodex_drake.geometry import (OBJECTIVES, ContactUncertainty, DegenerateContactsError,
+                                   PlanningError, confidence_scale, plan_forces, plan_trajectory)
 from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models.taxels import FINGERS
@@ -19,6 +19,45 @@ EDGES = 12  # the paper's friction pyramids
 
 
 @dc.dataclass
+class ContactUncertaintyParams:
+    """How far the fingers' true contact geometry may be from the one the planner is
+    given (issue 16; geometry.ContactUncertainty, whose module says what is guaranteed):
+    position [m], the distance along the surface to the true contact point; normal [rad],
+    the normal estimate's own error (the angle to the true normal, beyond what a position
+    error turns it); curvature [1/m], a bound on the object surface's curvature near the
+    contacts, through which a position error turns the normal (0: it does not). The same
+    for every finger; the extrinsic contacts are taken as exact. All 0 (the default): the
+    plain plan."""
+
+    position: float = 0.0
+    normal: float = 0.0
+    curvature: float = 0.0
+
+    def check(self) -> None:
+        for name in ("position", "normal", "curvature"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value) or value < 0:
+                raise ValueError(f"ForcePlannerParams.contact_uncertainty.{name} must be a "
+                                 f"finite number >= 0, got {value!r}")
+
+    @property
+    def normal_bound(self) -> float:
+        """normal + curvature * position [rad], the largest angle of a true normal."""
+        return self.normal + self.curvature * self.position
+
+    def for_contacts(self, is_finger) -> ContactUncertainty | None:
+        """The geometry's ContactUncertainty for contacts (fingers, then extrinsic): these
+        bounds at the fingers, 0 at the extrinsic contacts; None when they turn no normal
+        (normal + curvature * position is 0), which plans what no uncertainty plans."""
+        if self.normal_bound == 0:
+            return None
+        fingers = np.asarray(is_finger, dtype=bool)
+        return ContactUncertainty(**{name: np.where(fingers, getattr(self, name), 0.0)
+                                     for name in ("position", "normal", "curvature")})
+
+
+@dc.dataclass
 class ForcePlannerParams:
     """solver: "geometric" (the ellipsoid LP) or "socp" (Drake + Clarabel, for
     comparison). objective, min_force [N], max_force [N] (None: no upper bound),
@@ -27,6 +66,10 @@ class ForcePlannerParams:
     is robust to. period [s]: how often the planner checks its inputs; it replans only
     when the touching fingers change or a contact moved more than replan_distance [m] or
     turned more than replan_angle [rad]. fingers: the fingers of the grasp.
+    contact_uncertainty: the fingers' contact position and normal uncertainty the plan is
+    robust to as well (`ContactUncertaintyParams`; 0: none), e.g.
+    `--set planner.contact_uncertainty.normal=0.087`; the margin output is then the
+    tightened rows' (geometry.uncertainty).
 
     The SOCP minimises the total normal force over exact (circular) friction cones: it
     takes objective "min_normal_force" only and no edges. A trajectory (pivoting) is
@@ -44,6 +87,8 @@ class ForcePlannerParams:
     replan_distance: float = 0.002
     replan_angle: float = 0.05
     fingers: list[str] = dc.field(default_factory=lambda: list(FINGERS))
+    contact_uncertainty: ContactUncertaintyParams = dc.field(
+        default_factory=ContactUncertaintyParams)
 
     def check(self, *, trajectory: bool = False) -> None:
         """Raises ValueError naming a field whose value, or a pair of fields whose
@@ -70,8 +115,16 @@ class ForcePlannerParams:
         if self.objective == "max_margin" and self.max_force is None:
             raise ValueError("ForcePlannerParams.objective='max_margin' needs "
                              "ForcePlannerParams.max_force, got None")
+        if not isinstance(self.contact_uncertainty, ContactUncertaintyParams):
+            raise ValueError(f"ForcePlannerParams.contact_uncertainty must be a "
+                             f"ContactUncertaintyParams, got {self.contact_uncertainty!r}")
+        self.contact_uncertainty.check()
         if self.solver != "socp":
             return
+        if self.contact_uncertainty.normal_bound > 0:
+            raise ValueError(f"ForcePlannerParams.contact_uncertainty={self.contact_uncertainty!r}"
+                             f" is not supported with solver='socp' (its cones are the given "
+                             f"normals'): use solver='geometric'")
         if self.objective != "min_normal_force":
             raise ValueError(f"ForcePlannerParams.objective={self.objective!r} is not supported "
                              f"with solver='socp' (it minimises the total normal force: "
@@ -129,6 +182,14 @@ class ForcePlanner(ContactInputs, LeafSystem):
         super().__init__()
         params.check(trajectory=trajectory is not None)
         object_params.check()
+        bound, friction_angle = params.contact_uncertainty.normal_bound, \
+            float(np.arctan(object_params.finger_friction))
+        if not bound < friction_angle:
+            raise ValueError(f"ForcePlannerParams.contact_uncertainty="
+                             f"{params.contact_uncertainty!r} leaves no friction cone: "
+                             f"normal + curvature * position = "
+                             f"{bound:.6g} rad must be < atan(ObjectParams.finger_friction "
+                             f"{object_params.finger_friction:g}) = {friction_angle:.6g} rad")
         self._params = dc.replace(params, fingers=check_fingers(params.fingers))
         self._object = dc.replace(object_params)
         self._num_extrinsic = int(num_extrinsic)
@@ -214,8 +275,9 @@ class ForcePlanner(ContactInputs, LeafSystem):
     def _solve(self, contacts):
         """(forces (k, 3), margin) of one plan; raises PlanningError."""
         if self._socp is None:
+            uncertainty = self._params.contact_uncertainty.for_contacts(contacts.is_finger)
             plan = plan_forces(contacts, objective=self._params.objective,
-                               **self._params.planner_options())
+                               contact_uncertainty=uncertainty, **self._params.planner_options())
             return plan.forces, plan.min_margin
         p = self._params
         plan = self._socp.solve(contacts, min_force=p.min_force, max_force=p.max_force,
@@ -246,8 +308,9 @@ class ForcePlanner(ContactInputs, LeafSystem):
             extrinsic_friction=self._object.extrinsic_friction, sigma=self._params.sigma,
             mass=self._object.mass, gravity=self._object.gravity,
             torque_tolerance=self._object.torque_tolerance)
+        uncertainty = self._params.contact_uncertainty.for_contacts(steps.is_finger)
         plans = plan_trajectory(steps, objective=self._params.objective, errors="return",
-                                **self._params.planner_options())
+                                contact_uncertainty=uncertainty, **self._params.planner_options())
         indices = np.array([FINGERS.index(f) for f in self._params.fingers])
         desired = np.zeros((len(times), 3 * (len(FINGERS) + n_e)))
         margins = np.zeros(len(times))
