@@ -2,10 +2,12 @@
 
     paths = WriteReport(document, "report/")   # document: a trials.run_trials result
 
-keeps a copy of the document as trials_SCENARIO.json and writes, for the trials given:
+keeps a copy of the document as trials_LABEL.json (`_label`) and writes, for the trials given:
 - table_iii.md / .csv: success rate with its 95% Wilson interval and the force error
   (mean +- std over the successful and the failed trials) per scenario, sensor preset
-  (`--sensor`; the file names carry it when it is not hardware) and feedback, next
+  (`--sensor`; the file names carry it when it is not hardware), other settings (the
+  run's other overrides, e.g. `--set estimator.method=...`; the file names carry their
+  hash) and feedback, next
   to the paper's hardware success rates (Table III), for every trials_*.json in the folder
   (so reports of the wrench and the cylinder into one folder make one table);
 - traces_SCENARIO_FEEDBACK.png: the force traces of one representative trial per cell
@@ -24,6 +26,7 @@ estimator comparison when the folder has them, and every PNG of the folder inlin
 
 import base64
 import csv
+import hashlib
 import html
 import json
 from pathlib import Path
@@ -59,10 +62,31 @@ def sensor_of(document) -> str:
     return (document.get("overrides") or {}).get("sensor", "hardware")
 
 
+def settings_of(document) -> str:
+    """The run's overrides other than the sensor preset, as "key=value, ..." with dotted
+    keys in sorted order ("" for none): what else tells two trial runs apart."""
+    overrides = {k: v for k, v in (document.get("overrides") or {}).items() if k != "sensor"}
+    return ", ".join(f"{key}={json.dumps(value)}"
+                     for key, value in sorted(_flattened(overrides)))
+
+
+def _flattened(tree, prefix=""):
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            yield from _flattened(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
 def _label(document) -> str:
-    """SCENARIO, or SCENARIO_SENSOR for a sensor preset other than hardware (file names)."""
-    sensor = sensor_of(document)
-    return document["scenario"] + ("" if sensor == "hardware" else f"_{sensor}")
+    """The file names' label: SCENARIO, then _SENSOR for a sensor preset other than
+    hardware, then _ and 8 hex digits of the other settings' hash when there are any (so
+    that runs of one scenario with different settings keep their own files)."""
+    sensor, settings = sensor_of(document), settings_of(document)
+    label = document["scenario"] + ("" if sensor == "hardware" else f"_{sensor}")
+    if settings:
+        label += "_" + hashlib.sha1(settings.encode()).hexdigest()[:8]
+    return label
 
 
 def table_iii_rows(documents) -> list[dict]:
@@ -74,6 +98,7 @@ def table_iii_rows(documents) -> list[dict]:
             judged = stats["n"] > 0
             rows.append({
                 "scenario": document["scenario"], "sensor": sensor_of(document),
+                "settings": settings_of(document) or "-",
                 "feedback": feedback, "n": stats["n"],
                 "not run": stats.get("not_run", 0), "successes": stats["successes"],
                 "success rate": f"{100 * stats['success_rate']:.0f}%" if judged else "-",

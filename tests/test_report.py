@@ -45,7 +45,7 @@ def test_table_iii_rows_and_files(tmp_path):
     assert rows[1]["force error, successes [N]"] == "n/a"  # none: missing, not 0 N
     assert rows[0]["rotation in the hand, median [deg]"] == "2.00"  # 0.5, 1.5, 2.5, 3.5
     md, path = write_table(rows, tmp_path, "table_iii")
-    assert md.read_text().count("\n") == 4 and "| wrench_grasp | hardware | raw |" in md.read_text()
+    assert md.read_text().count("\n") == 4 and "| wrench_grasp | hardware | - | raw |" in md.read_text()
     with path.open() as stream:
         assert list(csv.DictReader(stream))[0]["successes"] == "3"
 
@@ -81,17 +81,26 @@ def test_write_report_without_simulation(tmp_path):
     cylinder["scenario"] = "cylinder_grasp"
     WriteReport(cylinder, tmp_path, **options)
     table = (tmp_path / "table_iii.md").read_text()
-    assert (table.index("| wrench_grasp | hardware | estimated")
-            < table.index("| cylinder_grasp | hardware | raw"))
+    assert (table.index("| wrench_grasp | hardware | - | estimated")
+            < table.index("| cylinder_grasp | hardware | - | raw"))
     assert "| 60% |" in table  # the paper's cylinder rate, next to ours
     # The same scenario at another sensor preset: its own file, its own rows.
     paper = _document()
     paper["overrides"] = {"sensor": "paper"}
     assert WriteReport(paper, tmp_path, **options)[0].name == "trials_wrench_grasp_paper.json"
     table = (tmp_path / "table_iii.md").read_text()
-    assert (table.index("| wrench_grasp | hardware | raw")
-            < table.index("| wrench_grasp | paper | estimated")
-            < table.index("| cylinder_grasp | hardware |"))
+    assert (table.index("| wrench_grasp | hardware | - | raw")
+            < table.index("| wrench_grasp | paper | - | estimated")
+            < table.index("| cylinder_grasp | hardware | - |"))
+    # The same scenario and preset with another setting: its own file and rows, the
+    # setting shown; before, it took the paper run's file and its rows went.
+    aware = _document()
+    aware["overrides"] = {"sensor": "paper", "estimator": {"method": "saturation_aware"}}
+    name = WriteReport(aware, tmp_path, **options)[0].name
+    assert re.fullmatch(r"trials_wrench_grasp_paper_[0-9a-f]{8}\.json", name), name
+    table = (tmp_path / "table_iii.md").read_text()
+    assert table.count("| wrench_grasp | paper |") == 4
+    assert '| wrench_grasp | paper | estimator.method="saturation_aware" | estimated' in table
 
 
 def _images(page):
@@ -115,8 +124,8 @@ def test_the_index_page_holds_the_tables_the_figures_and_the_commands(tmp_path):
     assert paths[-1].name == "index.html"
     page = paths[-1].read_text()
     assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
-    for row in ("<td>wrench_grasp</td><td>hardware</td><td>estimated</td><td>4</td>",
-                "<td>cube_pivot</td><td>hardware</td><td>raw</td><td>4</td>",
+    for row in ("<td>wrench_grasp</td><td>hardware</td><td>-</td><td>estimated</td><td>4</td>",
+                "<td>cube_pivot</td><td>hardware</td><td>-</td><td>raw</td><td>4</td>",
                 "<td>75%</td><td>30-95%</td>", "<th>paper (hardware)</th>"):
         assert row in page, row
     assert "Table II" in page and "<td>100</td><td>4.2</td>" in page
@@ -151,9 +160,12 @@ def test_trials_report_command(tmp_path):
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     names = {path.name for path in tmp_path.iterdir()}
-    assert {"trials_sphere_pinch.json", "table_iii.md", "table_iii.csv",
-            "traces_sphere_pinch_estimated.png", "table_ii.md", "table_ii.csv",
-            "estimators.csv", "estimators.png", "index.html"} <= names
+    # The shortened run's settings (duration, metrics) are in its label: a hash suffix.
+    (document,) = [n for n in names if n.startswith("trials_")]
+    label = re.fullmatch(r"trials_(sphere_pinch_[0-9a-f]{8})\.json", document).group(1)
+    assert {"table_iii.md", "table_iii.csv", f"traces_{label}_estimated.png", "table_ii.md",
+            "table_ii.csv", "estimators.csv", "estimators.png", "index.html"} <= names
+    assert "duration=0.3, metrics.convergence_time=0.1" in (tmp_path / "table_iii.csv").read_text()
     assert "| 100 |" in (tmp_path / "table_ii.md").read_text()
     page = (tmp_path / "index.html").read_text()
     assert "<h2>Table II" in page and "<td>sphere_pinch</td>" in page
