@@ -343,7 +343,7 @@ def test_saturation_aware_estimator_falls_back_to_values_when_no_equilibrium_mee
     """Three fingers under the object at the COM's height, pushing up: equilibrium fixes
     each finger's normal force (a third of the weight here). The thumb flagged with a
     reading above it: no estimate meets the bound, so the update takes every reading as a
-    value ("extrinsic_qp"), still SATURATED, never NaN."""
+    value ("extrinsic_qp"), and says so (BOUNDS_INFEASIBLE, not SATURATED), never NaN."""
     angles = np.deg2rad([90.0, 210.0, 330.0])
     points = np.c_[0.03 * np.cos(angles), 0.03 * np.sin(angles), np.zeros(3)]
     points = np.vstack([points, [0, 0, 0.1]])
@@ -359,8 +359,12 @@ def test_saturation_aware_estimator_falls_back_to_values_when_no_equilibrium_mee
     estimator.get_X_WO_input_port().FixValue(context, RigidTransform())
     estimator.get_saturated_input_port().FixValue(context, [1.0, 0.0, 0.0, 0.0])
     update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
-    assert update.get_vector(1).value()[0] == Status.SATURATED
+    assert update.get_vector(1).value()[0] == Status.BOUNDS_INFEASIBLE
     forces = update.get_vector(0).value().reshape(-1, 3)
+    # The negative control: a reading the bound can meet (below the fixed share).
+    estimator.get_finger_forces_input_port().FixValue(context, [0.5, 0.9, 0.9, 0.0])
+    assert estimator.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).value()[0] == \
+        Status.SATURATED
     contacts = ContactSet(positions=points[:3], normals=normals[:3], friction=0.9, mass=0.3)
     np.testing.assert_allclose(forces[:3], estimate_forces(contacts, readings[:3],
                                                            method="extrinsic_qp"), atol=1e-12)

@@ -36,6 +36,8 @@ class Status(enum.IntEnum):
     NOT_PLANNED = 4        # no plan yet
     SATURATED = 5          # a touching grasp finger's reading is saturated (ForceEstimator);
                            # the estimate is produced, from readings below the true load
+    BOUNDS_INFEASIBLE = 6  # saturated, and no equilibrium force meets the saturated readings
+                           # as lower bounds ("saturation_aware"): they were taken as values
 
 
 @dc.dataclass

@@ -88,14 +88,16 @@ class ForceEstimator(ContactInputs, LeafSystem):
             prior filling that finger's normal force as it fills the unmeasured parts;
             with the other methods it takes the reading as a value, below that finger's
             load by an unknown amount, so the estimate is not to be trusted;
+        BOUNDS_INFEASIBLE: "saturation_aware" only, saturated as above, but no
+            equilibrium force meets the saturated readings as lower bounds
+            (InfeasibleBoundsError: the contacts, COM or readings are wrong), so this
+            update took every reading as a value, as "extrinsic_qp" does;
         OK.
         TOO_FEW_CONTACTS and DEGENERATE come first: there is no estimate to qualify.
     saturated_fingers: (4,) 1 for each touching grasp finger whose `saturated` input is 1,
         else 0 (whatever the status). With method "saturation_aware" these are the fingers
-        whose readings the estimate took as lower bounds, save in an update where no
-        equilibrium force meets those bounds (InfeasibleBoundsError: the contacts, COM or
-        readings are wrong): then the estimate takes every reading as a value, as
-        "extrinsic_qp" does, and the flags still name the saturated fingers.
+        whose readings the estimate took as lower bounds, save in an update whose status
+        is BOUNDS_INFEASIBLE, where the flags still name the saturated fingers.
     missing_fingers: (4,) 1 for each grasp finger that does not touch (in_contact 0: a
         contact lost, or not yet made), else 0 (touching, or not in the grasp).
     observable_W: (12 * 12,) row-major, the orthogonal projector P onto the finger forces
@@ -213,6 +215,7 @@ class ForceEstimator(ContactInputs, LeafSystem):
                 forces, K = solved.forces, solved.reading_map
             except InfeasibleBoundsError:  # the readings as values (saturated_fingers)
                 forces, K = estimator.linear.estimate(readings[touching], prior), estimator.K
+                ok = Status.BOUNDS_INFEASIBLE
         else:
             forces, K = estimator.estimate(readings[touching], prior), estimator.K
         return (scatter_forces(forces, touching, self._num_extrinsic), ok,
