@@ -272,6 +272,13 @@ class Scenario:
         if self.sensor not in SENSOR_PRESETS:
             raise ValueError(f"sensor must be one of {tuple(SENSOR_PRESETS)}, got "
                              f"{self.sensor!r}")
+        preset, default = SENSOR_PRESETS[self.sensor], TactileSensorParams()
+        if any(value != getattr(default, key) for key, value in preset.items()) and all(
+                getattr(self.tactile, key) == getattr(default, key) for key in preset):
+            raise ValueError(f"sensor={self.sensor!r} is not applied: tactile has the defaults "
+                             f"of every field the preset sets ({', '.join(sorted(preset))}); "
+                             f"load the scenario with LoadScenario, or set tactile="
+                             f"SensorPresetParams({self.sensor!r}, tactile)")
         _check_number("duration", self.duration, above=True)
         check_seed(self.random_seed)
         _check_number("plant_config.time_step", self.plant_config.time_step)
@@ -368,14 +375,26 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
     # The preset, below what the scenario's tactile section and the overrides set.
     given = set(yaml.safe_load(path.read_text())[scenario_name].get("tactile") or {})
     given |= set(overrides.get("tactile") or {})
-    preset = {key: copy.deepcopy(value)  # the presets' lists and mappings stay unshared
-              for key, value in SENSOR_PRESETS[scenario.sensor].items() if key not in given}
-    scenario.tactile = dc.replace(scenario.tactile, **preset)
+    scenario.tactile = SensorPresetParams(scenario.sensor, scenario.tactile, keep=given)
     try:
         scenario.check()
     except ValueError as error:
         raise ValueError(f"scenario {scenario_name!r}: {error}") from None
     return scenario
+
+
+def SensorPresetParams(sensor: str, tactile: TactileSensorParams | None = None, *,
+                       keep=()) -> TactileSensorParams:
+    """`tactile` (default: TactileSensorParams()) with the fields of the sensor preset
+    `sensor` (SENSOR_PRESETS) set over it, except those named in `keep`: for a Scenario
+    built in code, Scenario(sensor="paper", tactile=SensorPresetParams("paper")).
+    LoadScenario does this, keeping what the scenario's tactile section and the overrides
+    set. Raises ValueError for an unknown preset."""
+    if sensor not in SENSOR_PRESETS:
+        raise ValueError(f"sensor must be one of {tuple(SENSOR_PRESETS)}, got {sensor!r}")
+    preset = {key: copy.deepcopy(value)  # the presets' lists and mappings stay unshared
+              for key, value in SENSOR_PRESETS[sensor].items() if key not in set(keep)}
+    return dc.replace(tactile if tactile is not None else TactileSensorParams(), **preset)
 
 
 def _flatten(tree, prefix=""):

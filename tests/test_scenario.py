@@ -142,6 +142,29 @@ def test_a_sensor_preset_sets_its_fields_below_the_scenarios_own(tmp_path):
         LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": "perfect"})
 
 
+def test_a_scenario_built_in_code_gets_its_preset_or_a_clear_error():
+    """Scenario(sensor=...) in code: the preset is LoadScenario's to apply, so a scenario
+    whose tactile has none of its preset's fields is refused, naming the fix (it used to run
+    the hardware sensor under the preset's name); SensorPresetParams applies it."""
+    import dataclasses as dc
+
+    from geodex_drake.scenario import SensorPresetParams
+    loaded = LoadScenario(scenario_name="wrench_grasp")
+    for sensor in ("paper", "ideal", "saturating"):
+        with pytest.raises(ValueError, match=rf"sensor='{sensor}' is not applied: .*"
+                                             rf"SensorPresetParams\('{sensor}', tactile\)"):
+            dc.replace(loaded, sensor=sensor).check()
+    paper = dc.replace(loaded, sensor="paper", tactile=SensorPresetParams("paper"))
+    paper.check()
+    assert paper.tactile.finger_bias_range == [0.0, 0.5] and paper.tactile.enable_noise
+    dc.replace(loaded, sensor="hardware").check()  # the defaults are hardware's
+    kept = SensorPresetParams("ideal", SensorPresetParams("paper"), keep=["enable_noise"])
+    assert kept.enable_noise and not kept.enable_threshold
+    assert kept.finger_bias_range == [0.0, 0.5]
+    with pytest.raises(ValueError, match="sensor must be one of .* got 'perfect'"):
+        SensorPresetParams("perfect")
+
+
 def test_the_saturating_preset_puts_the_thumb_of_every_grasp_in_saturation():
     """`--sensor saturating`: the paper level, and the thumb (the first finger of every grasp)
     saturates at 2 N in total with a tenth of its taxels dead; an override of one of its
