@@ -176,14 +176,26 @@ cube_pivot:
     arm_fraction: 0.67
     extrinsic_points: [[0.04, 0.04, -0.04], [-0.04, 0.04, -0.04], [-0.04, -0.04, -0.04],
                        [0.04, -0.04, -0.04]]
+    # The angle loop through the fingers' forces (PivotTracker): the plan holds the cube at
+    # the reference, this turns it there. With the real hand's soft PD the fingers' position
+    # reference alone lags the turn under the table's friction (README "The pivots").
+    # 5 N*m/rad: 1 deg of error asks the thumb for about 0.8 N; 2.5 and 10 track as well.
+    tracking: {gain: 5.0, damping: 0.5, max_force: 1.0}
   # Judged by the angle's tracking (DESIGN.md); the pivot's slip is reported.
   metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 10.0, lift_height: 0.0,
             max_rotation: null, max_displacement: 1.0, max_angle_rms: 2.0, max_pivot_slip: null}
   object_params: {mass: 0.15, com: [0, 0, 0], finger_friction: 0.8, extrinsic_friction: 0.6}
   estimator: {method: extrinsic_qp}
-  planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0}
-  hand_gains: {p: 50.0, d: 0.5}
-  admittance: {closing_force: 10.0, stiffness: 500.0}
+  # The table's four contacts carry at least 0.3 N each (1.2 N of the 1.47 N weight): left
+  # free, the minimum-normal-force plan put 59% of the weight on the fingers' friction, and
+  # with the real hand's gains their feed-forward lifted the cube 1.2 cm off its pivot.
+  planner: {sigma: 0.5, min_force: 1.5, max_force: 10.0, extrinsic_min_force: 0.3}
+  # The real hand: the stock Allegro's p (0.5-1.25 N*m/rad), the model's own d; the
+  # admittance stiffness K = 10 p, as in the sweep of README "Closed loop", and the closing
+  # force scaled with it (a closing speed closing_force / K of 0.02, as at p 50): at 10 N
+  # the fingers slammed into the cube and one grasp of ten slipped through its turn.
+  hand_gains: {p: 0.5, d: 0.1}
+  admittance: {closing_force: 0.1, stiffness: 5.0}
 
 screwdriver_pivot:
   description: >-

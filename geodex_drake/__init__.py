@@ -21,6 +21,8 @@ _LAZY_EXPORTS = {
     "ContactUncertaintyParams": "geodex_drake.systems.force_planner",
     "AdmittanceController": "geodex_drake.systems.admittance",
     "AdmittanceParams": "geodex_drake.systems.admittance",
+    "PivotTracker": "geodex_drake.systems.pivot_tracker",
+    "PivotTrackingParams": "geodex_drake.systems.pivot_tracker",
 }
 
 __all__ = sorted(_LAZY_EXPORTS)

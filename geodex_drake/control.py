@@ -20,6 +20,7 @@ from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.systems.force_planner import ForcePlanner, ForcePlannerParams
+from geodex_drake.systems.pivot_tracker import PivotTracker
 from geodex_drake.systems.tactile_sensor import (AddTactileRandomSources, TactileSensorModel,
                                                  TactileSensorParams)
 
@@ -34,6 +35,7 @@ class GeodexSystems:
     raw_forces: ForceEstimator
     force_planner: ForcePlanner
     admittance_controller: AdmittanceController
+    pivot_tracker: PivotTracker | None = None  # a pivot with tracking only
 
 
 def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams,
@@ -41,7 +43,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                      planner: ForcePlannerParams, admittance: AdmittanceParams,
                      feedback: str = "estimated", extrinsic_points_W=(),
                      extrinsic_normals_W=(), planned_contacts: PlannedContacts | None = None,
-                     hand_model_instance=None, scene_graph=None) -> GeodexSystems:
+                     hand_model_instance=None, scene_graph=None, pivot=None,
+                     X_WO0=None) -> GeodexSystems:
     """Adds and connects the tactile sensor, the estimator (and the raw-reading
     baseline, always computed so both can be logged), the planner and the
     admittance controller; the controller drives the hand's PD through
@@ -62,6 +65,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         scene_graph: the plant's SceneGraph; given, the sensor reads the shapes a point
             contact presses the skin on from its query (TactileSensorModel's
             geometry_query), else it spreads a point contact's force.
+        pivot, X_WO0: a PivotSpec whose tracking gain is > 0, and the object's pose at its
+            start: a PivotTracker (named pivot_tracker) then adds to the planned forces
+            the fingers' forces that turn the object toward its reference angle, and the
+            controller gets their sum.
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback must be one of {FEEDBACK}, got {feedback!r}")
@@ -116,9 +123,21 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     controller = builder.AddNamedSystem("admittance_controller", AdmittanceController(
         plant, params=admittance, hand_model_instance=hand))
     feedback_system = raw_system if feedback == "raw" else estimator_system
-    _connect_finger_part(builder, planner_system.get_desired_forces_output_port(),
-                         controller.get_desired_forces_input_port(), num_extrinsic)
-    observed = (planner_system.get_desired_forces_output_port() if feedback == "none"
+    desired = planner_system.get_desired_forces_output_port()
+    tracker = None
+    if pivot is not None and pivot.tracking.gain > 0:
+        tracker = builder.AddNamedSystem("pivot_tracker", PivotTracker(
+            pivot=pivot, X_WO0=X_WO0, params=pivot.tracking, fingers=planner.fingers,
+            num_extrinsic=num_extrinsic))
+        builder.Connect(desired, tracker.get_desired_forces_input_port())
+        builder.Connect(pose.get_pose_output_port(), tracker.get_X_WO_input_port())
+        builder.Connect(sensor.get_contact_points_output_port(),
+                        tracker.get_contact_points_input_port())
+        builder.Connect(sensor.get_in_contact_output_port(), tracker.get_in_contact_input_port())
+        desired = tracker.get_desired_forces_output_port()
+    _connect_finger_part(builder, desired, controller.get_desired_forces_input_port(),
+                         num_extrinsic)
+    observed = (desired if feedback == "none"
                 else feedback_system.get_estimated_forces_output_port())  # none: no error
     _connect_finger_part(builder, observed, controller.get_observed_forces_input_port(),
                          num_extrinsic)
@@ -134,7 +153,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                     plant.get_actuation_input_port(hand))
     return GeodexSystems(tactile_sensor=sensor, object_pose=pose,
                          force_estimator=estimator_system, raw_forces=raw_system,
-                         force_planner=planner_system, admittance_controller=controller)
+                         force_planner=planner_system, admittance_controller=controller,
+                         pivot_tracker=tracker)
 
 
 def _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,

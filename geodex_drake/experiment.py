@@ -33,6 +33,9 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
                 "planner_status": "force_planner.status",
                 "estimator_status": "force_estimator.status",
                 "positions": "plant.state"}
+# A pivot with tracking: "desired" is what the controller gets, the plan plus the tracker's
+# correction (PivotTracker).
+TRACKED_DESIRED = "pivot_tracker.desired_forces_W"
 _STILL = 1e-6  # [m] flange offsets closer than this are the same place
 
 
@@ -101,7 +104,8 @@ class ExperimentResult:
 
     times: (K,) [s]. desired, estimated, raw, true: (K, 4, 3) forces ON the object per
     finger in W [N] (finger order thumb, index, middle, ring; zero for fingers not in the
-    grasp). object_position: (K, 3) [m] and object_rotation: (K, 3, 3) in W; hand_position,
+    grasp); desired is what the controller gets: the plan, plus for a tracked pivot the
+    PivotTracker's correction. object_position: (K, 3) [m] and object_rotation: (K, 3, 3) in W; hand_position,
     hand_rotation: the same for the hand's base (hand_root). object_angle_deg and
     object_angle_reference_deg: (K,) for the pivoting scenarios, else None.
     planner_status, estimator_status: (K,) Status values. in_contact: (K, 4) bool, the
@@ -167,8 +171,11 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
     station = MakeStation(scenario, meshcat=meshcat)
     builder = DiagramBuilder()
     builder.AddSystem(station)
+    ports = dict(LOGGED_PORTS)
+    if station.HasOutputPort(TRACKED_DESIRED):  # the controller gets the tracked forces
+        ports["desired"] = TRACKED_DESIRED
     logs = {name: LogVectorOutput(station.GetOutputPort(port), builder, LOG_PERIOD)
-            for name, port in LOGGED_PORTS.items()}
+            for name, port in ports.items()}
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()

@@ -6,12 +6,18 @@ the object's planned poses, the contacts the force planner plans along (PlannedC
 and the rigid motion the hand's base follows for part of the turn.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 
 from geodex_drake.geometry.planned import PlannedContacts
-from geodex_drake.scenario import GraspSpec, PivotSpec
+
+if TYPE_CHECKING:  # scenario.py imports the systems, one of which uses this module
+    from geodex_drake.scenario import GraspSpec, PivotSpec
 
 TABLE_NORMAL_W = np.array([0.0, 0.0, 1.0])
 
@@ -47,6 +53,25 @@ def ObjectAngle(spec: PivotSpec, R_WO0, R_WO) -> np.ndarray:
         angles.append(2 * np.arctan2(np.dot(q.xyz(), axis), q.w()))
     angles = np.unwrap(np.array(angles))
     return spec.start_angle + np.degrees(angles)
+
+
+def TurningForces(points_W, p_WP, axis_W, torque: float) -> np.ndarray:
+    """The smallest finger forces (k, 3) [N], in W, whose torque about the axis axis_W
+    through p_WP is `torque` [N*m]: at contact points_W (k, 3) [m], f_i = c (a x r_i) with
+    r_i = p_i - p_WP and c = torque / sum_i |a x r_i|^2 (minimising sum |f_i|^2 subject to
+    sum a . (r_i x f_i) = torque, whose Lagrange condition makes each f_i parallel to
+    a x r_i). Each finger pushes along its arc about the axis, the farther from it the
+    harder; the net force they leave is the pivot's (the table's) to carry. Raises
+    ValueError when every point is on the axis (no force turns the object)."""
+    axis = np.asarray(axis_W, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    arms = np.cross(axis, np.reshape(np.asarray(points_W, dtype=float), (-1, 3))
+                    - np.asarray(p_WP, dtype=float))
+    lever = float(np.sum(arms * arms))
+    if not lever > 1e-12:
+        raise ValueError(f"points_W {np.asarray(points_W).tolist()} are on the axis through "
+                         f"p_WP {np.asarray(p_WP).tolist()}: no force about it")
+    return (float(torque) / lever) * arms
 
 
 def PlannedPivotContacts(pivot: PivotSpec, grasp: GraspSpec, X_WO0: RigidTransform, *,

@@ -29,6 +29,7 @@ from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
+from geodex_drake.systems.pivot_tracker import PivotTrackingParams
 from geodex_drake.systems.tactile_sensor import SENSOR_PRESETS, TactileSensorParams
 
 SCENARIO_FILE = "geodex.scenarios.yaml"
@@ -147,7 +148,9 @@ class PivotSpec:
     extrinsic_points: p_OE of the object's contacts with the table, in O [m]; their
     normals are the table's (W +z). steps: samples of the planned force trajectory;
     waypoints: inverse-kinematics waypoints of the arm and the fingers along it;
-    pad_alignment [rad]: as the grasp's, for the fingers' waypoints along the turn."""
+    pad_alignment [rad]: as the grasp's, for the fingers' waypoints along the turn.
+    tracking: the object-angle loop through the fingers' forces (PivotTrackingParams;
+    gain 0, the default: none)."""
 
     axis: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
     point: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -159,8 +162,10 @@ class PivotSpec:
     steps: int = 60
     waypoints: int = 8
     pad_alignment: float = 0.8
+    tracking: PivotTrackingParams = dc.field(default_factory=PivotTrackingParams)
 
     def check(self) -> None:
+        self.tracking.check()
         _check_vector("pivot.axis", self.axis, nonzero=True)
         _check_vector("pivot.point", self.point)
         _check_vectors("pivot.extrinsic_points", self.extrinsic_points)
@@ -328,12 +333,34 @@ def scenario_file() -> Path:
     return diagrams_dir() / SCENARIO_FILE
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """safe_load that refuses a key given twice in one mapping (YAML keeps the last one
+    silently, and so drops a setting); keys merged in with << may be overridden."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first given on line {seen[key] + 1})",
+                    key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep)
+
+
+def _load_yaml(text):
+    return yaml.load(text, Loader=_UniqueKeyLoader)
+
+
 def ScenarioNames(filename=None) -> dict[str, str]:
     """Scenario name -> its one-line description, in file order. Raises ValueError if the
-    file is not YAML with a mapping of scenarios."""
+    file is not YAML with a mapping of scenarios, or gives a key twice in a mapping."""
     path = Path(filename or scenario_file())
     try:
-        data = yaml.safe_load(path.read_text())
+        data = _load_yaml(path.read_text())
     except yaml.YAMLError as error:
         raise ValueError(f"{path} is not a scenario file: {error}") from None
     if not isinstance(data, dict) or not all(isinstance(e, dict) for e in data.values()):
@@ -355,7 +382,10 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
     if scenario_name not in names:
         raise ValueError(f"unknown scenario {scenario_name!r}; known: {', '.join(names)}")
     if isinstance(overrides, str):
-        overrides = yaml.safe_load(overrides) or {}
+        try:
+            overrides = _load_yaml(overrides) or {}
+        except yaml.YAMLError as error:
+            raise ValueError(f"overrides are not YAML: {error}") from None
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path),
                                    child_name=scenario_name, defaults=Scenario())
@@ -373,7 +403,7 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
         raise ValueError(f"scenario {scenario_name!r}: sensor must be one of "
                          f"{tuple(SENSOR_PRESETS)}, got {scenario.sensor!r}")
     # The preset, below what the scenario's tactile section and the overrides set.
-    given = set(yaml.safe_load(path.read_text())[scenario_name].get("tactile") or {})
+    given = set(_load_yaml(path.read_text())[scenario_name].get("tactile") or {})
     given |= set(overrides.get("tactile") or {})
     scenario.tactile = SensorPresetParams(scenario.sensor, scenario.tactile, keep=given)
     try:

@@ -9,7 +9,8 @@ exports its signals as named output ports.
 
 Subsystems by name: plant, scene_graph, tactile_sensor, object_pose, force_estimator,
 raw_forces, force_planner, admittance_controller, arm_trajectory, gravity_compensation,
-for a pivot hand_reference (and, with Meshcat, the visualizers).
+for a pivot hand_reference, and pivot_tracker when it tracks (and, with Meshcat, the
+visualizers).
 """
 
 from __future__ import annotations
@@ -85,6 +86,9 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
           its actuator order [rad, rad/s] (the hand's PD input).
       admittance_controller.hand_actuation: (16,) the feed-forward joint torques J^T f_des
           in the hand's actuator order [N*m] (added to the hand's PD).
+      pivot_tracker.desired_forces_W, pivot_tracker.correction_W: for a pivot with
+          tracking (pivot.tracking.gain > 0), the forces the controller gets, the plan
+          plus the correction, (3 (4 + E),), and the correction alone, (4 * 3,), in W [N].
     Which of estimated_forces_W and raw_forces.estimated_forces_W is fed back is
     scenario.feedback.
     """
@@ -109,7 +113,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
         tactile=scenario.tactile, estimator=dc.replace(scenario.estimator, fingers=fingers),
         planner=dc.replace(scenario.planner, fingers=fingers),
         admittance=dc.replace(scenario.admittance, fingers=fingers), feedback=scenario.feedback,
-        planned_contacts=motion.planned_contacts, scene_graph=scene_graph)
+        planned_contacts=motion.planned_contacts, scene_graph=scene_graph,
+        pivot=scenario.pivot, X_WO0=object_body.EvalPoseInWorld(plant.CreateDefaultContext()))
     if motion.hand_reference is not None:
         reference = builder.AddNamedSystem(
             "hand_reference", TrajectorySource(motion.hand_reference, output_derivative_order=1))
@@ -148,7 +153,10 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
             systems.force_planner.get_margin_output_port(),
             systems.force_planner.get_status_output_port(),
             systems.admittance_controller.get_hand_desired_state_output_port(),
-            systems.admittance_controller.get_hand_actuation_output_port()):
+            systems.admittance_controller.get_hand_actuation_output_port(),
+            *((systems.pivot_tracker.get_desired_forces_output_port(),
+               systems.pivot_tracker.get_correction_output_port())
+              if systems.pivot_tracker is not None else ())):
         builder.ExportOutput(port, f"{port.get_system().get_name()}.{port.get_name()}")
     diagram = builder.Build()
     diagram.set_name(f"geodex_station_{scenario.name or scenario.object}")

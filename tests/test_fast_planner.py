@@ -9,6 +9,8 @@ from geodex_drake.geometry import (ContactSet, ContactTrajectory, DegenerateCont
                                    PlanningError, TrajectoryPlan, plan_forces, plan_trajectory,
                                    plan_trajectory_arrays)
 from geodex_drake.geometry.fe_plane import fe_plane_groups
+from geodex_drake.geometry.constraints import MIN_FORCE
+from geodex_drake.geometry.problems import RobustProblem
 from geodex_drake.geometry.examples import (SHAPES, moving_grasp_arrays,
                                             moving_ring_grasp_arrays, surface_point)
 
@@ -278,7 +280,8 @@ def test_estimator_fast_path_and_cache_give_the_built_estimate():
 
 
 @pytest.mark.parametrize("options", [{}, {"max_force": 20.0}, {"confidence": 0.99},
-                                     {"min_force": 0.0, "edges": 8}])
+                                     {"min_force": 0.0, "edges": 8},
+                                     {"extrinsic_min_force": 1.0}])
 def test_extrinsic_contacts_and_planner_options(options):
     """A grasp pressed onto a table (two extrinsic contacts, no sensor) and the
     planner's options: the same plans as step by step."""
@@ -292,6 +295,57 @@ def test_extrinsic_contacts_and_planner_options(options):
     expected = per_step(trajectory, **options)
     assert_same(list(plan_trajectory_arrays(trajectory, errors="return", **options)), expected)
     assert_same(plan_trajectory(trajectory, errors="return", **options), expected)
+
+
+def _on_a_table(rng, fingers):
+    """A random grasp of a box resting on a table at its four bottom corners (the cube
+    pivot's contacts): fingers on the box's sides, then the corners, gravity tilted."""
+    positions, normals = [], []
+    for azimuth in 2 * np.pi * (np.arange(fingers) + rng.uniform(-0.3, 0.3, fingers)) / fingers:
+        p, n = surface_point("box", 0.04, azimuth, rng.uniform(-0.3, 0.6))
+        positions.append(p)
+        normals.append(n)
+    corners = [[x, y, -0.04] for x in (-0.04, 0.04) for y in (-0.04, 0.04)]
+    tilt = rng.uniform(-0.3, 0.3, 2)
+    return ContactSet(positions=np.r_[positions, corners], normals=np.r_[normals,
+                      [[0, 0, 1.0]] * 4], friction=[0.8] * fingers + [0.6] * 4,
+                      is_finger=[True] * fingers + [False] * 4,
+                      sigma=[0.5] * fingers + [np.inf] * 4, mass=0.15,
+                      com=rng.uniform(-0.01, 0.01, 3),
+                      gravity=9.81 * np.array([tilt[0], tilt[1], -1.0]) / np.sqrt(1 + tilt @ tilt))
+
+
+def test_an_extrinsic_minimum_force_holds_at_every_trusted_error():
+    """On random grasps of a box on a table: with extrinsic_min_force b, every table
+    contact's normal force is at least b in the plan and at the ellipsoid's worst case (the
+    minimum-force rows' margins), and the fingers' friction no longer carries the weight;
+    without it the plans leave a corner below b on most grasps (the negative control). A
+    bound that the fingers' max_force cannot meet raises PlanningError."""
+    rng = np.random.default_rng(11)
+    low, lifted, bounded_lift, drawn = 0, [], [], 0
+    while len(lifted) < 40:
+        drawn += 1
+        contacts = _on_a_table(rng, int(rng.integers(2, 4)))
+        try:  # a grasp may hold with no bound, or with it, or not at all
+            free = plan_forces(contacts, min_force=1.5)
+            plan = plan_forces(contacts, min_force=1.5, extrinsic_min_force=0.3)
+        except PlanningError:
+            continue
+        table = np.einsum("ij,ij->i", plan.forces[-4:], contacts.normals[-4:])
+        assert np.all(table >= 0.3 - 1e-9), table
+        problem = RobustProblem.build(contacts, min_force=1.5, extrinsic_min_force=0.3)
+        rows = (problem.constraints.family == MIN_FORCE) & ~contacts.is_finger[
+            problem.constraints.contact]
+        assert rows.sum() == 4 and np.all(problem.margins(plan.center)[rows] >= -1e-9)
+        low += np.any(np.einsum("ij,ij->i", free.forces[-4:], contacts.normals[-4:]) < 0.3)
+        lifted.append(free.forces[:-4, 2].sum())
+        bounded_lift.append(plan.forces[:-4, 2].sum())
+    assert low >= 30 and drawn < 200
+    assert np.median(lifted) > 0.5 and np.median(bounded_lift) < 0.3 * np.median(lifted)
+    with pytest.raises(PlanningError):
+        plan_forces(_on_a_table(rng, 2), min_force=1.5, max_force=2.0, extrinsic_min_force=5.0)
+    with pytest.raises(ValueError, match="extrinsic_min_force must be"):
+        plan_forces(_on_a_table(rng, 2), extrinsic_min_force=-1.0)
 
 
 def test_every_contact_set_field_survives_every_conversion():

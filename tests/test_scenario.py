@@ -195,3 +195,20 @@ def test_the_saturating_preset_puts_the_thumb_of_every_grasp_in_saturation():
                                          r"got 2\.0"):
         LoadScenario(scenario_name="wrench_grasp",
                      overrides={"tactile": {"unresponsive_taxel_fraction": {"thumb": 2.0}}})
+
+
+def test_a_key_given_twice_is_an_error_not_a_silent_override(tmp_path):
+    """YAML keeps the last of two equal keys: the cube's scenario once set its admittance
+    twice, and the second line silently undid the first. Now the file is refused, naming
+    the key and both lines; a key merged in with << may still be overridden."""
+    text = scenario_file().read_text()
+    assert "{<<: *grasp_nominal, fr3_joint1: -0.3}" in text  # a merge, then an override
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(text.replace("  object: wrench\n",
+                                 "  object: wrench\n  duration: 3.0\n  duration: 4.0\n", 1))
+    with pytest.raises(ValueError, match=r"(?s)duplicate key 'duration' \(first given on "
+                                         r"line \d+\).*line \d+"):
+        LoadScenario(scenario_name="wrench_grasp", filename=path)
+    with pytest.raises(ValueError, match="duplicate key 'duration'"):
+        LoadScenario(scenario_name="wrench_grasp", overrides="{duration: 3.0, duration: 4.0}")
+    assert LoadScenario(scenario_name="wrench_grasp", overrides="{duration: 3.0}").duration == 3.0

@@ -7,8 +7,10 @@ and is stored by rows; `dense()` builds the full (m x 3n) matrix.
 Families of rows, in this order:
 - friction: the inscribed k-sided friction pyramid of each contact,
   (mu cos(pi/k) n - t_j) . f >= 0 for tangents t_j at angles 2 pi j / k;
-- min_force: n . f >= f_min for fingers (extrinsic contacts have f_min = 0, which
-  the pyramid already implies);
+- min_force: n . f >= f_min for fingers, then, with an extrinsic minimum force
+  (`extrinsic_min_force` > 0), for the extrinsic contacts (else they have f_min = 0,
+  which the pyramid already implies: e.g. the table carries the object's weight in a
+  pivot, not the fingers' friction);
 - max_force: -n . f >= -f_max for fingers, if a maximum normal force is given (the
   sensor's calibrated range, or what the finger can push).
 With contact-normal uncertainty the friction coefficient and the bounds are tightened
@@ -48,25 +50,31 @@ class RowLayout:
 
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
-              max_force: float | None = None, normal_bounds=None) -> "RowLayout":
+              max_force: float | None = None, normal_bounds=None,
+              extrinsic_min_force: float = 0.0) -> "RowLayout":
         """The rows of contacts of these kinds and friction (the same for every step).
 
         normal_bounds: None, or (n,) the largest angle of each contact's true normal from
         its given one [rad] (`uncertainty.ContactUncertainty.normal_bounds`): the friction
         and normal-force rows are then tightened so that they hold for every such normal
-        (`uncertainty.tightened`)."""
+        (`uncertainty.tightened`). extrinsic_min_force [N]: > 0 adds a minimum-force row
+        n . f >= extrinsic_min_force for each extrinsic contact."""
         min_force, edges, max_force = check_planner_arguments(min_force, edges, max_force)
-        is_finger = tuple(contacts.is_finger.tolist())
-        if normal_bounds is None or not np.any(normal_bounds > 0):
-            n_f = contacts.num_fingers
-            return _layout(is_finger, tuple(contacts.friction.tolist()), (min_force,) * n_f,
-                           edges, None if max_force is None else (-max_force,) * n_f)
-        friction, lower, upper = tightened(contacts.friction, normal_bounds)
-        fingers = contacts.is_finger
-        return _layout(is_finger, tuple(friction.tolist()),
-                       tuple((min_force / lower[fingers]).tolist()), edges,
+        extrinsic_min_force = real("extrinsic_min_force", extrinsic_min_force, low=0.0,
+                                   high=MAX_FORCE_N)
+        is_finger = contacts.is_finger
+        bounded = is_finger | (extrinsic_min_force > 0)   # the contacts with a min-force row
+        minimum = np.where(is_finger, min_force, extrinsic_min_force)
+        friction, lower, upper = (contacts.friction, 1.0, 1.0) \
+            if normal_bounds is None or not np.any(normal_bounds > 0) \
+            else tightened(contacts.friction, normal_bounds)
+        lower, upper = np.broadcast_to(lower, is_finger.shape), np.broadcast_to(upper,
+                                                                                 is_finger.shape)
+        return _layout(tuple(is_finger.tolist()), tuple(np.asarray(friction).tolist()),
+                       tuple(np.flatnonzero(bounded).tolist()),
+                       tuple((minimum / lower)[bounded].tolist()), edges,
                        None if max_force is None else
-                       tuple((-max_force / upper[fingers]).tolist()))
+                       tuple((-max_force / upper[is_finger]).tolist()))
 
     @property
     def num_rows(self) -> int:
@@ -86,23 +94,25 @@ class RowLayout:
 
 
 @functools.lru_cache(maxsize=64)
-def _layout(is_finger: tuple, friction: tuple, min_bounds: tuple, edges: int,
-            max_bounds: tuple | None) -> RowLayout:
-    """The rows; min_bounds and max_bounds (or None) are the fingers' bounds d_r of the
-    min-force and max-force rows (f_min and -f_max, or tightened ones)."""
+def _layout(is_finger: tuple, friction: tuple, min_contacts: tuple, min_bounds: tuple,
+            edges: int, max_bounds: tuple | None) -> RowLayout:
+    """The rows; min_contacts are the contacts with a min-force row (the fingers, then any
+    extrinsic ones, in contact order) and min_bounds their bounds d_r (f_min, or tightened);
+    max_bounds (or None) the fingers' bounds of the max-force rows (-f_max)."""
     n = len(is_finger)
     fingers = np.flatnonzero(is_finger)
     theta = 2.0 * np.pi * np.arange(edges) / edges
     inset = np.cos(np.pi / edges) * np.array(friction)
     friction_rows = np.stack([np.repeat(inset, edges), np.tile(-np.cos(theta), n),
                               np.tile(-np.sin(theta), n)], axis=1)
-    normal = np.zeros((len(fingers), 3))
+    normal = np.zeros((len(min_contacts), 3))
     normal[:, 0] = 1.0
-    K, contact, family = [friction_rows, normal], [np.repeat(np.arange(n), edges), fingers], \
-        [np.full(n * edges, FRICTION), np.full(len(fingers), MIN_FORCE)]
+    K, contact, family = [friction_rows, normal], \
+        [np.repeat(np.arange(n), edges), np.array(min_contacts, dtype=int)], \
+        [np.full(n * edges, FRICTION), np.full(len(min_contacts), MIN_FORCE)]
     bounds = [np.zeros(n * edges), np.array(min_bounds)]
     if max_bounds is not None:
-        K.append(-normal)
+        K.append(-normal[:len(fingers)])
         contact.append(fingers)
         family.append(np.full(len(fingers), MAX_FORCE))
         bounds.append(np.array(max_bounds))

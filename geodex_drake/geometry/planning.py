@@ -59,7 +59,7 @@ EQUILIBRIUM_TOLERANCE = 1e-9
 def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12,
                 objective: str = "min_normal_force", confidence: float | None = None,
                 max_force: float | None = None, contact_uncertainty=None,
-                warm_start=None) -> Plan:
+                extrinsic_min_force: float = 0.0, warm_start=None) -> Plan:
     """The robust force plan for one contact configuration.
 
     Args:
@@ -77,6 +77,10 @@ def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12
             bounds for every normal within normal + curvature * position of the given
             one, at every trusted reading error (`uncertainty` says what is and is not
             guaranteed).
+        extrinsic_min_force: the smallest normal force each extrinsic contact must
+            carry [N], at every trusted reading error; 0 (the default) leaves it free.
+            In a pivot, the table then carries the object's weight rather than the
+            fingers' friction, which the minimum-normal-force plan otherwise uses.
         warm_start: constraint rows (e.g. a previous plan's `active_rows` for the
             same kind of contact set) to start the LP from.
     Raises:
@@ -90,14 +94,15 @@ def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12
         raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
     trajectory = ContactTrajectory.from_contact_sets([contacts])
     return _plan_run(trajectory, _options(min_force, edges, max_force, confidence,
-                                          contact_uncertainty), objective,
+                                          contact_uncertainty, extrinsic_min_force), objective,
                      "raise", warm_start=warm_start)[0]
 
 
 def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_force: float = 0.5,
                     edges: int = 12, objective: str = "min_normal_force",
                     confidence: float | None = None, max_force: float | None = None,
-                    contact_uncertainty=None, errors: str = "raise") -> list[Plan | Exception]:
+                    contact_uncertainty=None, extrinsic_min_force: float = 0.0,
+                    errors: str = "raise") -> list[Plan | Exception]:
     """Robust plans for a sequence of contact configurations.
 
     Args:
@@ -111,7 +116,8 @@ def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_forc
     it is `list(plan_trajectory_arrays(...))`.
     """
     _check_options(objective, errors)
-    options = _options(min_force, edges, max_force, confidence, contact_uncertainty)
+    options = _options(min_force, edges, max_force, confidence, contact_uncertainty,
+                       extrinsic_min_force)
     plans = []
     for trajectory in _trajectories(steps):
         plans.extend(_plan_run(trajectory, options, objective, errors, offset=len(plans)))
@@ -121,7 +127,8 @@ def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_forc
 def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
                            min_force: float = 0.5, edges: int = 12,
                            confidence: float | None = None, max_force: float | None = None,
-                           contact_uncertainty=None, errors: str = "raise") -> "TrajectoryPlan":
+                           contact_uncertainty=None, extrinsic_min_force: float = 0.0,
+                           errors: str = "raise") -> "TrajectoryPlan":
     """Minimum-normal-force robust plans for a trajectory, as a `TrajectoryPlan`:
     the plans of `plan_trajectory` as stacked arrays, a step's Plan made on demand.
 
@@ -133,7 +140,8 @@ def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
     _check_options("min_normal_force", errors)
     if not isinstance(steps, ContactTrajectory):
         steps = ContactTrajectory.from_contact_sets(_contact_sets(steps))
-    options = _options(min_force, edges, max_force, confidence, contact_uncertainty)
+    options = _options(min_force, edges, max_force, confidence, contact_uncertainty,
+                       extrinsic_min_force)
     return _plan_arrays(RobustProblems(steps, **options), errors)
 
 
@@ -210,9 +218,10 @@ class TrajectoryPlan(Sequence):
                 f"objective={self.objective!r})")
 
 
-def _options(min_force, edges, max_force, confidence, contact_uncertainty) -> dict:
+def _options(min_force, edges, max_force, confidence, contact_uncertainty,
+             extrinsic_min_force) -> dict:
     return dict(min_force=min_force, edges=edges, max_force=max_force, confidence=confidence,
-                contact_uncertainty=contact_uncertainty)
+                contact_uncertainty=contact_uncertainty, extrinsic_min_force=extrinsic_min_force)
 
 
 def _check_options(objective, errors):

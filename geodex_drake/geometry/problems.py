@@ -137,7 +137,8 @@ class RobustProblems:
 
     def __init__(self, trajectory, *, min_force: float = 0.5, edges: int = 12,
                  max_force: float | None = None, confidence: float | None = None,
-                 contact_uncertainty=None, tolerance: float = 1e-9):
+                 contact_uncertainty=None, extrinsic_min_force: float = 0.0,
+                 tolerance: float = 1e-9):
         self.trajectory = trajectory
         self._directions = None
         uncertainty = ContactUncertainty.of(contact_uncertainty)
@@ -145,7 +146,8 @@ class RobustProblems:
         self.normal_bounds = bounds if bounds is not None and np.any(bounds > 0) else None
         layout = self.layout = RowLayout.build(trajectory, min_force=min_force, edges=edges,
                                                max_force=max_force,
-                                               normal_bounds=self.normal_bounds)
+                                               normal_bounds=self.normal_bounds,
+                                               extrinsic_min_force=extrinsic_min_force)
         T, n = trajectory.num_steps, trajectory.num_contacts
         self.num_steps, self.num_contacts = T, n
         self.row_norms = layout.row_norms
@@ -193,12 +195,13 @@ class RobustProblems:
                 np.ascontiguousarray(group.h[:, k]))
 
     def default_start(self, step):
-        """The LP's start without a warm start, when every contact is a finger: the
-        fingers' minimum-force rows, completed to d independent rows by the first
-        friction rows that add to their span. The cost, the total normal force, is
-        the sum of the minimum-force rows, so this basis is dual feasible (duals 1
-        and 0) and the simplex starts there, whatever the FE-plane's coordinates.
-        Else None (HiGHS solves it)."""
+        """The LP's start without a warm start, when every contact has a minimum-force
+        row (every contact is a finger, or the extrinsic ones have a minimum force):
+        those rows, completed to d independent rows by the first friction rows that add
+        to their span. The cost, the total normal force, is the sum of the
+        minimum-force rows, so this basis is dual feasible (duals 1 and 0) and the
+        simplex starts there, whatever the FE-plane's coordinates. Else None (HiGHS
+        solves it)."""
         family = self.layout.family
         rows = [int(r) for r in np.flatnonzero(family == MIN_FORCE)]
         d = self.groups[self.where[step]].dimension
@@ -258,13 +261,13 @@ class RobustProblem:
     @classmethod
     def build(cls, contacts, *, min_force: float = 0.5, edges: int = 12,
               max_force: float | None = None, confidence: float | None = None,
-              contact_uncertainty=None):
+              contact_uncertainty=None, extrinsic_min_force: float = 0.0):
         """The problem of one ContactSet; raises DegenerateContactsError if its
         contacts cannot balance the weight."""
         return RobustProblems(ContactTrajectory.from_contact_sets([contacts]),
                               min_force=min_force, edges=edges, max_force=max_force,
-                              confidence=confidence,
-                              contact_uncertainty=contact_uncertainty).problem(0)
+                              confidence=confidence, contact_uncertainty=contact_uncertainty,
+                              extrinsic_min_force=extrinsic_min_force).problem(0)
 
     def margins(self, center) -> np.ndarray:
         """Worst-case margin of every row at this centre [N]."""

@@ -8,6 +8,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from geodex_drake.geometry import (OBJECTIVES, ContactUncertainty, DegenerateContactsError,
                                    PlanningError, confidence_scale, plan_forces, plan_trajectory)
+from geodex_drake.geometry.checks import MAX_FORCE_N, real
 from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models.taxels import FINGERS
@@ -69,7 +70,9 @@ class ForcePlannerParams:
     contact_uncertainty: the fingers' contact position and normal uncertainty the plan is
     robust to as well (`ContactUncertaintyParams`; 0: none), e.g.
     `--set planner.contact_uncertainty.normal=0.087`; the margin output is then the
-    tightened rows' (geometry.uncertainty).
+    tightened rows' (geometry.uncertainty). extrinsic_min_force [N]: the smallest normal
+    force each extrinsic contact (e.g. a pivot's table contacts) carries in the plan
+    (geometry.plan_forces; 0: free).
 
     The SOCP minimises the total normal force over exact (circular) friction cones: it
     takes objective "min_normal_force" only and no edges. A trajectory (pivoting) is
@@ -89,6 +92,7 @@ class ForcePlannerParams:
     fingers: list[str] = dc.field(default_factory=lambda: list(FINGERS))
     contact_uncertainty: ContactUncertaintyParams = dc.field(
         default_factory=ContactUncertaintyParams)
+    extrinsic_min_force: float = 0.0
 
     def check(self, *, trajectory: bool = False) -> None:
         """Raises ValueError naming a field whose value, or a pair of fields whose
@@ -109,6 +113,7 @@ class ForcePlannerParams:
         try:  # the geometry's own checks; their messages start with the argument's name
             options = self.planner_options()
             check_planner_arguments(options["min_force"], options["edges"], options["max_force"])
+            real("extrinsic_min_force", self.extrinsic_min_force, low=0.0, high=MAX_FORCE_N)
             confidence_scale(self.confidence, len(FINGERS))
         except ValueError as error:
             raise ValueError(f"ForcePlannerParams.{error}") from None
@@ -136,10 +141,15 @@ class ForcePlannerParams:
             raise ValueError("ForcePlannerParams.solver='socp' is not supported with a "
                              "trajectory (pivoting): the trajectory is planned with "
                              "solver='geometric'")
+        if self.extrinsic_min_force != 0:
+            raise ValueError(f"ForcePlannerParams.extrinsic_min_force="
+                             f"{self.extrinsic_min_force!r} is not supported with solver='socp'"
+                             f": use solver='geometric'")
 
     def planner_options(self) -> dict:
         return dict(min_force=self.min_force, edges=EDGES if self.edges is None else self.edges,
-                    max_force=self.max_force, confidence=self.confidence)
+                    max_force=self.max_force, confidence=self.confidence,
+                    extrinsic_min_force=self.extrinsic_min_force)
 
 
 class ForcePlanner(ContactInputs, LeafSystem):

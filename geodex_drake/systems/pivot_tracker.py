@@ -1,0 +1,131 @@
+"""PivotTracker: the object's angle about its pivot, tracked through the fingers' forces."""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from geodex_drake.models.taxels import FINGERS
+from geodex_drake.pivot import ObjectAngle, ReferenceAngle, TurningForces
+from geodex_drake.systems.common import check_positive, touching_fingers
+
+
+@dc.dataclass
+class PivotTrackingParams:
+    """gain [N*m/rad] and damping [N*m*s/rad]: the torque about the pivot axis asked of
+    the fingers, gain (theta_ref - theta) + damping (omega_ref - omega); gain 0 (the
+    default) is off, and the station adds no tracker. max_force [N]: the largest force a
+    finger is asked for on top of the plan (the torque is scaled down to keep to it).
+    period [s]: the update period; omega is the angle's change over one period."""
+
+    gain: float = 0.0
+    damping: float = 0.0
+    max_force: float = 1.0
+    period: float = 0.01
+
+    def check(self) -> None:
+        """Raises ValueError naming a field whose value the tracker cannot use."""
+        for name in ("gain", "damping"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"PivotTrackingParams.{name} must be finite and >= 0, got "
+                                 f"{value!r}")
+        check_positive("PivotTrackingParams", max_force=self.max_force, period=self.period)
+
+
+class PivotTracker(LeafSystem):
+    """Adds to the planned forces the finger forces that turn the object toward its
+    reference angle: the plan holds the object in equilibrium at the reference, and says
+    nothing of where the object is; this closes the loop on the angle (the object's pose,
+    motion capture on hardware) through the force controller. With force feedback off
+    the controller uses no desired force, so a station without force control has no
+    tracking either.
+
+    Each update: theta, the object's angle about the pivot axis (pivot.ObjectAngle);
+    torque tau = gain (theta_ref - theta) + damping (omega_ref - omega), theta_ref and
+    omega_ref from pivot.ReferenceAngle; the correction, pivot.TurningForces of tau at the
+    touching fingers' contact points about the axis through the pivot point (on the
+    object, where X_WO puts it), scaled so that no finger's exceeds max_force; zero while
+    fewer than two grasp fingers touch. The correction is not planned robustly: the plan's
+    friction margin is what it uses up (max_force bounds it).
+
+    .. pydrake_system::
+        name: PivotTracker
+        input_ports:
+        - desired_forces_W
+        - X_WO
+        - contact_points_W
+        - in_contact
+        output_ports:
+        - desired_forces_W
+        - correction_W
+
+    desired_forces_W (input): (3 (4 + E),) the planned forces ON the object in W [N],
+        fingers first (ForcePlanner.desired_forces_W).
+    X_WO: abstract RigidTransform, the object's pose (BodyPoseSelector).
+    contact_points_W: (4 * 3,) the fingers' contact points in W [m] (the tactile sensor's).
+    in_contact: (4,) 1 where a finger touches.
+    desired_forces_W (output): the input with the correction added at the fingers [N].
+    correction_W: (4 * 3,) the correction at each finger in W [N], held between updates.
+    """
+
+    def __init__(self, *, pivot, X_WO0: RigidTransform, params: PivotTrackingParams,
+                 fingers, num_extrinsic: int = 0):
+        super().__init__()
+        params.check()
+        self._pivot, self._params = pivot, dc.replace(params)
+        self._R_WO0 = X_WO0.rotation().matrix()
+        self._p_OP = np.asarray(pivot.point, dtype=float)
+        self._axis = np.asarray(pivot.axis, dtype=float) / np.linalg.norm(pivot.axis)
+        self._fingers = list(fingers)
+        n, size = len(FINGERS), 3 * (len(FINGERS) + int(num_extrinsic))
+        self._desired = self.DeclareVectorInputPort("desired_forces_W", size)
+        self._pose = self.DeclareAbstractInputPort("X_WO", AbstractValue.Make(RigidTransform()))
+        self._points = self.DeclareVectorInputPort("contact_points_W", 3 * n)
+        self._in_contact = self.DeclareVectorInputPort("in_contact", n)
+        correction = self._correction = self.DeclareDiscreteState(3 * n)
+        self._angle = self.DeclareDiscreteState(2)  # [theta (rad), 1 once measured]
+        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+        self._output = self.DeclareVectorOutputPort("desired_forces_W", size, self._calc,
+                                                    prerequisites_of_calc={
+                                                        self.xd_ticket(),
+                                                        self._desired.ticket()})
+        self._correction_output = self.DeclareStateOutputPort("correction_W", correction)
+
+    def get_desired_forces_input_port(self): return self._desired
+    def get_X_WO_input_port(self): return self._pose
+    def get_contact_points_input_port(self): return self._points
+    def get_in_contact_input_port(self): return self._in_contact
+    def get_desired_forces_output_port(self): return self._output
+    def get_correction_output_port(self): return self._correction_output
+
+    def _update(self, context, state):
+        X_WO = self._pose.Eval(context)
+        theta = float(np.radians(ObjectAngle(self._pivot, self._R_WO0,
+                                             X_WO.rotation().matrix())[0]))
+        last, measured = context.get_discrete_state(self._angle).value()
+        period, t = self._params.period, context.get_time()
+        omega = (theta - last) / period if measured else 0.0
+        reference = np.radians(ReferenceAngle(self._pivot, [t, t + period]))
+        torque = (self._params.gain * (reference[0] - theta)
+                  + self._params.damping * ((reference[1] - reference[0]) / period - omega))
+        correction = np.zeros((len(FINGERS), 3))
+        touching = touching_fingers(self._in_contact.Eval(context), self._fingers)
+        if len(touching) >= 2 and torque != 0.0:
+            points = np.reshape(self._points.Eval(context), (-1, 3))[touching]
+            try:
+                forces = TurningForces(points, X_WO @ self._p_OP, self._axis, torque)
+            except ValueError:  # the contacts on the axis: nothing turns the object
+                forces = np.zeros_like(points)
+            largest = float(np.max(np.linalg.norm(forces, axis=1)))
+            if largest > 0:
+                correction[touching] = forces * min(1.0, self._params.max_force / largest)
+        state.get_mutable_vector(self._correction).SetFromVector(correction.ravel())
+        state.get_mutable_vector(self._angle).SetFromVector([theta, 1.0])
+
+    def _calc(self, context, output):
+        forces = np.array(self._desired.Eval(context))
+        forces[:3 * len(FINGERS)] += context.get_discrete_state(self._correction).value()
+        output.SetFromVector(forces)
