@@ -128,11 +128,13 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     if pivot is not None and pivot.tracking.gain > 0:
         tracker = builder.AddNamedSystem("pivot_tracker", PivotTracker(
             pivot=pivot, X_WO0=X_WO0, params=pivot.tracking, fingers=planner.fingers,
-            num_extrinsic=num_extrinsic))
+            num_extrinsic=num_extrinsic, min_force=planner.min_force))
         builder.Connect(desired, tracker.get_desired_forces_input_port())
         builder.Connect(pose.get_pose_output_port(), tracker.get_X_WO_input_port())
         builder.Connect(sensor.get_contact_points_output_port(),
                         tracker.get_contact_points_input_port())
+        builder.Connect(sensor.get_contact_normals_output_port(),
+                        tracker.get_contact_normals_input_port())
         builder.Connect(sensor.get_in_contact_output_port(), tracker.get_in_contact_input_port())
         desired = tracker.get_desired_forces_output_port()
     _connect_finger_part(builder, desired, controller.get_desired_forces_input_port(),

@@ -94,19 +94,25 @@ def test_turning_forces_give_the_torque_with_the_least_force():
         TurningForces([[0.1, 0.2, 0.3], [0.1, 0.2, -1.0]], p_WP, axis, 1.0)
 
 
-def _tracker(**params):
+def _tracker(min_force=0.0, **params):
+    """The tracker on the cube's pinch at its start pose: thumb and index on the -y and +y
+    faces, each planned to push 2 N along its normal; the table's entries 0..11 N."""
     from geodex_drake.systems.pivot_tracker import PivotTracker, PivotTrackingParams
     tracker = PivotTracker(pivot=SPEC, X_WO0=X_WO0, fingers=["thumb", "index"],
                            params=PivotTrackingParams(**{"gain": 5.0, "damping": 0.0,
-                                                         **params}), num_extrinsic=4)
+                                                         **params}), num_extrinsic=4,
+                           min_force=min_force)
     context = tracker.CreateDefaultContext()
-    tracker.get_desired_forces_input_port().FixValue(context, np.arange(24.0))
-    points = np.zeros((4, 3))
-    points[:2] = (X_WO0.rotation().matrix() @ np.array([[0, -0.04, 0.01], [0, 0.04, 0.01]]).T).T \
-        + X_WO0.translation()
+    R = X_WO0.rotation().matrix()
+    points, normals, desired = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((8, 3))
+    points[:2] = (R @ np.array([[0, -0.04, 0.01], [0, 0.04, 0.01]]).T).T + X_WO0.translation()
+    normals[:2] = (R @ np.array([[0, 1.0, 0], [0, -1.0, 0]]).T).T
+    desired[:2], desired[4:] = 2.0 * normals[:2], np.arange(12.0).reshape(4, 3)
+    tracker.get_desired_forces_input_port().FixValue(context, desired.ravel())
     tracker.get_contact_points_input_port().FixValue(context, points.ravel())
+    tracker.get_contact_normals_input_port().FixValue(context, normals.ravel())
     tracker.get_in_contact_input_port().FixValue(context, [1.0, 1.0, 0.0, 0.0])
-    return tracker, context, points
+    return tracker, context, points, normals, desired.ravel()
 
 
 def test_pivot_tracker_turns_the_object_toward_its_reference():
@@ -115,7 +121,7 @@ def test_pivot_tracker_turns_the_object_toward_its_reference():
     the plan at the fingers only; 1 degree past it, the opposite; a large error is clipped
     to max_force at the farthest finger; with one finger touching, none."""
     from geodex_drake.pivot import TurningForces
-    tracker, context, points = _tracker()
+    tracker, context, points, _, desired = _tracker()
     context.SetTime(5.0)
     reference = float(ReferenceAngle(SPEC, 5.0))
     for offset in (1.0, -1.0):
@@ -129,14 +135,39 @@ def test_pivot_tracker_turns_the_object_toward_its_reference():
         assert np.all(correction[2:] == 0) and 0.3 < np.linalg.norm(correction[0]) < 1.0
         context.get_mutable_discrete_state(0).SetFromVector(correction.ravel())
         out = tracker.get_desired_forces_output_port().Eval(context)
-        np.testing.assert_allclose(out[:12], np.arange(12.0) + correction.ravel())
-        np.testing.assert_array_equal(out[12:], np.arange(12.0, 24.0))  # the table's
+        np.testing.assert_allclose(out[:12], desired[:12] + correction.ravel())
+        np.testing.assert_array_equal(out[12:], np.arange(12.0))  # the table's
     far = TurnAboutPivot(SPEC, X_WO0, reference + 20.0 - SPEC.start_angle) @ X_WO0
     tracker.get_X_WO_input_port().FixValue(context, far)
     clipped = tracker.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
     assert np.isclose(np.linalg.norm(clipped.reshape(4, 3), axis=1).max(), 1.0)
     tracker.get_in_contact_input_port().FixValue(context, [1.0, 0.0, 0.0, 0.0])
     assert not np.any(tracker.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value())
+
+
+def test_pivot_tracker_keeps_every_finger_at_its_minimum_force():
+    """Turning the cube toward a smaller angle pulls the index (+y face) off its face: with
+    the plan's 2 N and a min_force of 1.8 N, the index's correction is raised along its
+    normal to leave exactly 1.8 N; the thumb's, which pushes, is untouched; at min_force 0
+    nothing is raised (the negative control)."""
+    from geodex_drake.pivot import TurningForces
+    for min_force in (1.8, 0.0):
+        tracker, context, points, normals, desired = _tracker(min_force=min_force)
+        context.SetTime(5.0)
+        reference = float(ReferenceAngle(SPEC, 5.0))
+        turned = TurnAboutPivot(SPEC, X_WO0, reference + 1.0 - SPEC.start_angle) @ X_WO0
+        tracker.get_X_WO_input_port().FixValue(context, turned)
+        correction = tracker.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+        correction = correction.reshape(4, 3)
+        turning = TurningForces(points[:2], turned @ np.asarray(SPEC.point), SPEC.axis,
+                                5.0 * np.radians(-1.0))
+        np.testing.assert_allclose(correction[0], turning[0], atol=1e-12)
+        index_normal = normals[1] @ (desired.reshape(-1, 3)[1] + correction[1])
+        assert normals[1] @ turning[1] < -0.2  # the turn pulls the index off
+        if min_force:
+            assert np.isclose(index_normal, 1.8)
+        else:
+            np.testing.assert_allclose(correction[1], turning[1], atol=1e-12)
 
 
 @pytest.mark.parametrize("field, value", [("gain", -1.0), ("damping", np.nan),

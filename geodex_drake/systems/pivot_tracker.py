@@ -47,9 +47,13 @@ class PivotTracker(LeafSystem):
     torque tau = gain (theta_ref - theta) + damping (omega_ref - omega), theta_ref and
     omega_ref from pivot.ReferenceAngle; the correction, pivot.TurningForces of tau at the
     touching fingers' contact points about the axis through the pivot point (on the
-    object, where X_WO puts it), scaled so that no finger's exceeds max_force; zero while
-    fewer than two grasp fingers touch. The correction is not planned robustly: the plan's
-    friction margin is what it uses up (max_force bounds it).
+    object, where X_WO puts it), scaled so that no finger's exceeds max_force, then
+    raised along a finger's sensed normal where it would take that finger's desired normal
+    force below `min_force` [N] (the planner's, which the turn would otherwise take from
+    the finger opposite the push: with the paper's sensor, trial 2 of the cube lost its
+    index so; with this it still fails, by half as much); zero while fewer than two grasp
+    fingers touch. The correction is not planned robustly: the
+    plan's friction margin is what it uses up (max_force bounds it).
 
     .. pydrake_system::
         name: PivotTracker
@@ -57,6 +61,7 @@ class PivotTracker(LeafSystem):
         - desired_forces_W
         - X_WO
         - contact_points_W
+        - contact_normals_W
         - in_contact
         output_ports:
         - desired_forces_W
@@ -66,15 +71,19 @@ class PivotTracker(LeafSystem):
         fingers first (ForcePlanner.desired_forces_W).
     X_WO: abstract RigidTransform, the object's pose (BodyPoseSelector).
     contact_points_W: (4 * 3,) the fingers' contact points in W [m] (the tactile sensor's).
+    contact_normals_W: (4 * 3,) the fingers' unit contact normals in W, into the object.
     in_contact: (4,) 1 where a finger touches.
     desired_forces_W (output): the input with the correction added at the fingers [N].
     correction_W: (4 * 3,) the correction at each finger in W [N], held between updates.
     """
 
     def __init__(self, *, pivot, X_WO0: RigidTransform, params: PivotTrackingParams,
-                 fingers, num_extrinsic: int = 0):
+                 fingers, num_extrinsic: int = 0, min_force: float = 0.0):
         super().__init__()
         params.check()
+        if not np.isfinite(min_force) or min_force < 0:
+            raise ValueError(f"min_force must be finite and >= 0, got {min_force!r}")
+        self._min_force = float(min_force)
         self._pivot, self._params = pivot, dc.replace(params)
         self._R_WO0 = X_WO0.rotation().matrix()
         self._p_OP = np.asarray(pivot.point, dtype=float)
@@ -84,6 +93,7 @@ class PivotTracker(LeafSystem):
         self._desired = self.DeclareVectorInputPort("desired_forces_W", size)
         self._pose = self.DeclareAbstractInputPort("X_WO", AbstractValue.Make(RigidTransform()))
         self._points = self.DeclareVectorInputPort("contact_points_W", 3 * n)
+        self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
         self._in_contact = self.DeclareVectorInputPort("in_contact", n)
         correction = self._correction = self.DeclareDiscreteState(3 * n)
         self._angle = self.DeclareDiscreteState(2)  # [theta (rad), 1 once measured]
@@ -97,6 +107,7 @@ class PivotTracker(LeafSystem):
     def get_desired_forces_input_port(self): return self._desired
     def get_X_WO_input_port(self): return self._pose
     def get_contact_points_input_port(self): return self._points
+    def get_contact_normals_input_port(self): return self._normals
     def get_in_contact_input_port(self): return self._in_contact
     def get_desired_forces_output_port(self): return self._output
     def get_correction_output_port(self): return self._correction_output
@@ -122,6 +133,11 @@ class PivotTracker(LeafSystem):
             largest = float(np.max(np.linalg.norm(forces, axis=1)))
             if largest > 0:
                 correction[touching] = forces * min(1.0, self._params.max_force / largest)
+            normals = np.reshape(self._normals.Eval(context), (-1, 3))[touching]
+            planned = np.reshape(self._desired.Eval(context), (-1, 3))[touching]
+            shortfall = self._min_force - np.einsum(
+                "ij,ij->i", normals, planned + correction[touching])
+            correction[touching] += np.maximum(shortfall, 0.0)[:, None] * normals
         state.get_mutable_vector(self._correction).SetFromVector(correction.ravel())
         state.get_mutable_vector(self._angle).SetFromVector([theta, 1.0])
 
