@@ -194,7 +194,7 @@ def _cube_run(duration, **overrides):
 def test_force_control_turns_the_cube_where_the_position_reference_lags():
     """The cube's first 1.5 s of turning with the real hand's gains (p 0.5): with the
     estimate fed back, the tracker and the plan turn it with its reference (measured: RMS
-    0.15 deg, 0.21 deg ahead at 3.5 s); with force feedback off (the control condition) the
+    0.16 deg, 0.27 deg ahead at 3.5 s); with force feedback off (the control condition) the
     fingers' position reference alone lags under the table's friction (RMS 2.0 deg, 4.4 deg
     behind)."""
     tracked = _cube_run(3.5)
@@ -206,7 +206,7 @@ def test_force_control_turns_the_cube_where_the_position_reference_lags():
 @pytest.mark.slow
 def test_the_cube_tracks_with_the_estimate_and_fails_without_force_control():
     """The acceptance run, full length, seed 0: estimated RMS < 1 deg after convergence
-    (2 s; measured 0.27), none > 2 deg (4.53); tracking off, the estimate alone > 1 deg
+    (2 s; measured 0.28), none > 2 deg (4.53); tracking off, the estimate alone > 1 deg
     (2.21): the tracker is what turns it."""
     for overrides, low, high in (({}, 0.0, 1.0), ({"feedback": "none"}, 2.0, 90.0),
                                  ({"pivot": {"tracking": {"gain": 0.0}}}, 1.0, 90.0)):
