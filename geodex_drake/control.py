@@ -126,6 +126,9 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     desired = planner_system.get_desired_forces_output_port()
     tracker = None
     if pivot is not None and pivot.tracking.gain > 0:
+        if X_WO0 is None:
+            raise ValueError("X_WO0 (the object's pose at the pivot's start) must be given "
+                             "with a pivot that tracks (pivot.tracking.gain > 0)")
         tracker = builder.AddNamedSystem("pivot_tracker", PivotTracker(
             pivot=pivot, X_WO0=X_WO0, params=pivot.tracking, fingers=planner.fingers,
             num_extrinsic=num_extrinsic, min_force=planner.min_force))

@@ -212,3 +212,30 @@ def test_the_cube_tracks_with_the_estimate_and_fails_without_force_control():
                                  ({"pivot": {"tracking": {"gain": 0.0}}}, 1.0, 90.0)):
         error = _cube_run(10.0, **overrides)
         assert low < np.sqrt(np.mean(error ** 2)) < high, overrides
+
+
+def test_without_force_feedback_the_tracker_reaches_no_finger():
+    """feedback none in the tracked cube, at 2.5 s, into the turn: the controller's desired
+    and observed forces are the same signal (no error, whatever the tracker asks) and it
+    feeds nothing forward, so the fingers follow their position reference; with the soft
+    PD that reference (the skin 0.5 mm into the faces) presses with a few hundredths of a
+    newton, below every taxel's threshold (measured: 0.025 and 0.018 N at 2 s)."""
+    from pydrake.common import RandomGenerator
+    from pydrake.systems.analysis import Simulator
+
+    from geodex_drake.station import MakeStation
+    station = MakeStation(LoadScenario(scenario_name="cube_pivot",
+                                       overrides={"duration": 2.5, "feedback": "none"}))
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    station.SetRandomContext(context, RandomGenerator(0))
+    simulator.AdvanceTo(2.0)
+    pressing = station.GetOutputPort("tactile_sensor.true_finger_forces").Eval(context)[:2]
+    assert np.all(pressing < 0.1) and not np.any(
+        station.GetOutputPort("tactile_sensor.in_contact").Eval(context))
+    simulator.AdvanceTo(2.5)
+    controller = station.GetSubsystemByName("admittance_controller")
+    local = controller.GetMyContextFromRoot(context)
+    np.testing.assert_array_equal(controller.get_desired_forces_input_port().Eval(local),
+                                  controller.get_observed_forces_input_port().Eval(local))
+    assert not np.any(station.GetOutputPort("admittance_controller.hand_actuation").Eval(context))
