@@ -52,8 +52,8 @@ class PivotTracker(LeafSystem):
     force below `min_force` [N] (the planner's, which the turn would otherwise take from
     the finger opposite the push: with the paper's sensor, trial 2 of the cube lost its
     index so; with this it still fails, by half as much); zero while fewer than two grasp
-    fingers touch. The correction is not planned robustly: the
-    plan's friction margin is what it uses up (max_force bounds it).
+    fingers touch. The correction is not planned robustly: the plan's friction margin is
+    what it uses up (max_force bounds it).
 
     .. pydrake_system::
         name: PivotTracker
