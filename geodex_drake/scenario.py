@@ -355,18 +355,27 @@ def _load_yaml(text):
     return yaml.load(text, Loader=_UniqueKeyLoader)
 
 
-def ScenarioNames(filename=None) -> dict[str, str]:
-    """Scenario name -> its one-line description, in file order. Raises ValueError if the
-    file is not YAML with a mapping of scenarios, or gives a key twice in a mapping."""
-    path = Path(filename or scenario_file())
+def _scenario_entries(path: Path) -> dict:
+    """The scenario file's mapping of name: scenario (plain YAML data). Raises ValueError if
+    the file is not YAML with a mapping of scenarios, or gives a key twice in a mapping."""
     try:
         data = _load_yaml(path.read_text())
     except yaml.YAMLError as error:
         raise ValueError(f"{path} is not a scenario file: {error}") from None
     if not isinstance(data, dict) or not all(isinstance(e, dict) for e in data.values()):
         raise ValueError(f"{path} is not a scenario file (a mapping of name: scenario)")
+    return data
+
+
+def ScenarioNames(filename=None) -> dict[str, str]:
+    """Scenario name -> its one-line description, in file order. Raises ValueError if the
+    file is not YAML with a mapping of scenarios, or gives a key twice in a mapping."""
+    return _descriptions(_scenario_entries(Path(filename or scenario_file())))
+
+
+def _descriptions(entries: dict) -> dict[str, str]:
     return {name: str(entry.get("description", "")).strip().splitlines()[0]
-            for name, entry in data.items() if not name.startswith("_")}
+            for name, entry in entries.items() if not name.startswith("_")}
 
 
 def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenario:
@@ -378,7 +387,8 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
     path = Path(filename or scenario_file())
     if not path.is_file():
         raise FileNotFoundError(f"scenario file not found: {path}")
-    names = ScenarioNames(path)
+    entries = _scenario_entries(path)
+    names = _descriptions(entries)
     if scenario_name not in names:
         raise ValueError(f"unknown scenario {scenario_name!r}; known: {', '.join(names)}")
     if isinstance(overrides, str):
@@ -403,7 +413,7 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
         raise ValueError(f"scenario {scenario_name!r}: sensor must be one of "
                          f"{tuple(SENSOR_PRESETS)}, got {scenario.sensor!r}")
     # The preset, below what the scenario's tactile section and the overrides set.
-    given = set(_load_yaml(path.read_text())[scenario_name].get("tactile") or {})
+    given = set(entries[scenario_name].get("tactile") or {})
     given |= set(overrides.get("tactile") or {})
     scenario.tactile = SensorPresetParams(scenario.sensor, scenario.tactile, keep=given)
     try:

@@ -114,7 +114,8 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
         planner=dc.replace(scenario.planner, fingers=fingers),
         admittance=dc.replace(scenario.admittance, fingers=fingers), feedback=scenario.feedback,
         planned_contacts=motion.planned_contacts, scene_graph=scene_graph,
-        pivot=scenario.pivot, X_WO0=object_body.EvalPoseInWorld(plant.CreateDefaultContext()))
+        pivot=scenario.pivot, X_WO0=None if scenario.pivot is None
+        else object_body.EvalPoseInWorld(plant.CreateDefaultContext()))
     if motion.hand_reference is not None:
         reference = builder.AddNamedSystem(
             "hand_reference", TrajectorySource(motion.hand_reference, output_derivative_order=1))
