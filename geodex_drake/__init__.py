@@ -23,6 +23,8 @@ _LAZY_EXPORTS = {
     "AdmittanceParams": "geodex_drake.systems.admittance",
     "PivotTracker": "geodex_drake.systems.pivot_tracker",
     "PivotTrackingParams": "geodex_drake.systems.pivot_tracker",
+    "EffortCheck": "geodex_drake.systems.effort_check",
+    "EffortCheckParams": "geodex_drake.systems.effort_check",
 }
 
 __all__ = sorted(_LAZY_EXPORTS)

@@ -17,6 +17,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from geodex_drake.systems.admittance import AdmittanceController, AdmittanceParams
 from geodex_drake.systems.body_pose import BodyPoseSelector
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
+from geodex_drake.systems.effort_check import EffortCheck, EffortCheckParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.systems.force_planner import ForcePlanner, ForcePlannerParams
@@ -36,6 +37,7 @@ class GeodexSystems:
     force_planner: ForcePlanner
     admittance_controller: AdmittanceController
     pivot_tracker: PivotTracker | None = None  # a pivot with tracking only
+    effort_check: EffortCheck | None = None    # with effort_check.enabled only
 
 
 def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams,
@@ -44,7 +46,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                      feedback: str = "estimated", extrinsic_points_W=(),
                      extrinsic_normals_W=(), planned_contacts: PlannedContacts | None = None,
                      hand_model_instance=None, scene_graph=None, pivot=None,
-                     X_WO0=None) -> GeodexSystems:
+                     X_WO0=None, effort_check: EffortCheckParams | None = None
+                     ) -> GeodexSystems:
     """Adds and connects the tactile sensor, the estimator (and the raw-reading
     baseline, always computed so both can be logged), the planner and the
     admittance controller; the controller drives the hand's PD through
@@ -69,6 +72,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
             start: a PivotTracker (named pivot_tracker) then adds to the planned forces
             the fingers' forces that turn the object toward its reference angle, and the
             controller gets their sum.
+        effort_check: EffortCheckParams; enabled, an EffortCheck (named effort_check) reads
+            the hand's joint effort, and the estimators' `saturated` input gets its
+            lower_bound_fingers (the sensor's flags, and the readings the effort shows to
+            be low) in place of the sensor's flags.
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback must be one of {FEEDBACK}, got {feedback!r}")
@@ -96,13 +103,29 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     AddTactileRandomSources(builder, sensor)
     pose = builder.AddNamedSystem("object_pose", BodyPoseSelector(plant, object_body))
     builder.Connect(plant.get_body_poses_output_port(), pose.get_body_poses_input_port())
+    check = None
+    lower_bounds = sensor.get_saturated_output_port()
+    if effort_check is not None and effort_check.enabled:
+        check = builder.AddNamedSystem("effort_check", EffortCheck(
+            plant, params=effort_check, hand_model_instance=hand))
+        for output, input_port in (
+                (plant.get_state_output_port(), check.get_plant_state_input_port()),
+                (plant.get_net_actuation_output_port(hand),
+                 check.get_hand_actuation_input_port()),
+                (sensor.get_finger_forces_output_port(), check.get_finger_forces_input_port()),
+                (sensor.get_contact_normals_output_port(),
+                 check.get_contact_normals_input_port()),
+                (sensor.get_in_contact_output_port(), check.get_in_contact_input_port()),
+                (sensor.get_saturated_output_port(), check.get_saturated_input_port())):
+            builder.Connect(output, input_port)
+        lower_bounds = check.get_lower_bound_fingers_output_port()
 
     def add_estimator(name, params):
         system = builder.AddNamedSystem(name, ForceEstimator(
             params=params, object_params=object_params, num_extrinsic=num_extrinsic))
         builder.Connect(sensor.get_finger_forces_output_port(),
                         system.get_finger_forces_input_port())
-        builder.Connect(sensor.get_saturated_output_port(), system.get_saturated_input_port())
+        builder.Connect(lower_bounds, system.get_saturated_input_port())
         _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
                           planned_extrinsic)
         return system
@@ -159,7 +182,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     return GeodexSystems(tactile_sensor=sensor, object_pose=pose,
                          force_estimator=estimator_system, raw_forces=raw_system,
                          force_planner=planner_system, admittance_controller=controller,
-                         pivot_tracker=tracker)
+                         pivot_tracker=tracker, effort_check=check)
 
 
 def _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,

@@ -32,6 +32,7 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
                 "taxel_forces": "tactile_sensor.taxel_forces",
                 "planner_status": "force_planner.status",
                 "estimator_status": "force_estimator.status",
+                "lower_bounds": "force_estimator.saturated_fingers",
                 "positions": "plant.state"}
 # A pivot with tracking: "desired" is what the controller gets, the plan plus the tracker's
 # correction (PivotTracker).
@@ -112,7 +113,10 @@ class ExperimentResult:
     fingertip reads a force (tactile_sensor.in_contact). taxel_forces: (K, 4, 42) the
     taxel readings [N]. normals: (K, 4, 3) the sensed unit contact normal per fingertip in
     W, into the object (tactile_sensor.contact_normals_W: the pad normal where the
-    fingertip reads nothing); None for results built without it. phases: the scenario's
+    fingertip reads nothing); None for results built without it. lower_bounds: (K, 4)
+    bool, the touching grasp fingers whose reading the estimator was told is a lower
+    bound (force_estimator.saturated_fingers: the sensor's saturation flags, or an
+    EffortCheck's); None for results built without it. phases: the scenario's
     phases (ScenarioPhases). force_error_window: (start, end) [s], the samples the force
     errors are averaged over (metrics.convergence_time to metrics.lift_end), or None.
     metrics: see `grasp_metrics`.
@@ -138,6 +142,7 @@ class ExperimentResult:
     object_angle_deg: np.ndarray = None
     object_angle_reference_deg: np.ndarray = None
     normals: np.ndarray = None
+    lower_bounds: np.ndarray = None
     phases: list = dc.field(default_factory=list)
     force_error_window: tuple | None = None
     wall_time_s: float = 0.0
@@ -253,7 +258,8 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         estimator_status=data["estimator_status"].data()[0],
         in_contact=data["in_contact"].data().T > 0.5,
         taxel_forces=data["taxel_forces"].data().T.reshape(k, len(FINGERS), -1),
-        normals=forces("normals"), phases=ScenarioPhases(scenario),
+        normals=forces("normals"), lower_bounds=data["lower_bounds"].data().T > 0.5,
+        phases=ScenarioPhases(scenario),
         force_error_window=(scenario.metrics.convergence_time, scenario.metrics.lift_end),
         wall_time_s=wall)
 

@@ -27,6 +27,7 @@ from geodex_drake.models.fingertip_contact import FingertipContact
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams
+from geodex_drake.systems.effort_check import EffortCheckParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
 from geodex_drake.systems.pivot_tracker import PivotTrackingParams
@@ -34,7 +35,7 @@ from geodex_drake.systems.tactile_sensor import SENSOR_PRESETS, TactileSensorPar
 
 SCENARIO_FILE = "geodex.scenarios.yaml"
 # The Scenario fields whose systems drive the grasp's fingers (their `fingers` is derived).
-SYSTEMS_WITH_FINGERS = ("estimator", "planner", "admittance")
+SYSTEMS_WITH_FINGERS = ("estimator", "planner", "admittance", "effort_check")
 SEED_LIMIT = 2 ** 32  # seeds are in [0, SEED_LIMIT): Drake's RandomGenerator takes 32 bits
 
 
@@ -230,9 +231,9 @@ class MetricsSpec:
 class Scenario:
     """One experiment (see the module docstring); fields are filled from YAML.
 
-    estimator.fingers, planner.fingers and admittance.fingers are left unset ([]): the
-    station builds those systems with grasp.fingers. Set, they must name the grasp's
-    fingers (in any order); check() rejects any other value.
+    estimator.fingers, planner.fingers, admittance.fingers and effort_check.fingers are
+    left unset ([]): the station builds those systems with grasp.fingers. Set, they must
+    name the grasp's fingers (in any order); check() rejects any other value.
     """
 
     description: str = ""
@@ -255,11 +256,14 @@ class Scenario:
     # over `tactile`, except those that the scenario's tactile section or an override sets.
     sensor: str = "hardware"
     tactile: TactileSensorParams = dc.field(default_factory=TactileSensorParams)
-    # The fingers of these three are unset ([]): the station gives them grasp.fingers.
+    # The fingers of these four are unset ([]): the station gives them grasp.fingers.
     estimator: ForceEstimatorParams = dc.field(
         default_factory=lambda: ForceEstimatorParams(fingers=[]))
     planner: ForcePlannerParams = dc.field(default_factory=lambda: ForcePlannerParams(fingers=[]))
     admittance: AdmittanceParams = dc.field(default_factory=lambda: AdmittanceParams(fingers=[]))
+    # The joint-effort check of the readings (EffortCheck); off by default.
+    effort_check: EffortCheckParams = dc.field(
+        default_factory=lambda: EffortCheckParams(fingers=[]))
     hand_gains: HandGains = dc.field(default_factory=HandGains)
     pivot: PivotSpec | None = None
     # The recording's camera in W [m]; unset (null), visualization.ScenarioCamera derives it
@@ -327,6 +331,7 @@ class Scenario:
             params=dc.replace(self.estimator, fingers=fingers), object_params=self.object_params)
         yield "planner", lambda: self.planner.check(trajectory=self.pivot is not None)
         yield "admittance", self.admittance.check
+        yield "effort_check", self.effort_check.check
 
 
 def scenario_file() -> Path:

@@ -113,6 +113,7 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
         tactile=scenario.tactile, estimator=dc.replace(scenario.estimator, fingers=fingers),
         planner=dc.replace(scenario.planner, fingers=fingers),
         admittance=dc.replace(scenario.admittance, fingers=fingers), feedback=scenario.feedback,
+        effort_check=dc.replace(scenario.effort_check, fingers=fingers),
         planned_contacts=motion.planned_contacts, scene_graph=scene_graph,
         pivot=scenario.pivot, X_WO0=None if scenario.pivot is None
         else object_body.EvalPoseInWorld(plant.CreateDefaultContext()))

@@ -1,7 +1,9 @@
 """The tactile fingertip's numerics as plain numpy (no Drake): loads from contact onto taxels
-(``taxel_forces``) and the per-taxel error model of paper IV-A (``error_model``).
+(``taxel_forces``), the per-taxel error model of paper IV-A (``error_model``), and what a
+finger's joint effort says of its contact force (``effort``).
 ``geodex_drake.systems.tactile_sensor.TactileSensorModel`` is the Drake wrapper."""
 
+from geodex_drake.sensing.effort import effort_contact_force, understated_readings
 from geodex_drake.sensing.error_model import (
     NUM_DRAWS_PER_TAXEL,
     ErrorModelSettings,
@@ -31,6 +33,7 @@ __all__ = [
     "TaxelErrorParameters",
     "TaxelLoad",
     "apply_error_model",
+    "effort_contact_force",
     "finger_biases",
     "offset_finger_readings",
     "integrate_faces_on_taxels",
@@ -43,5 +46,6 @@ __all__ = [
     "spread_point_force_on_taxels",
     "taxel_summary",
     "touching_taxels",
+    "understated_readings",
     "unresponsive_taxels",
 ]

@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.geometry.estimation import sensed_normal_projector
 from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
-from geodex_drake.systems.common import check_fingers, check_positive
+from geodex_drake.systems.common import HandJoints, check_fingers, check_positive
 
 
 LAWS = ("jacobian_transpose", "damped_least_squares")
@@ -150,16 +150,13 @@ class AdmittanceController(LeafSystem):
         self._params = dc.replace(params, fingers=check_fingers(
             params.fingers, name="AdmittanceParams.fingers"))
         self._plant = plant
-        hand = (hand_model_instance if hand_model_instance is not None
-                else plant.GetModelInstanceByName("allegro_hand"))
+        joints = HandJoints(plant, hand_model_instance)
         frames = fingertip_frames or FINGERTIP_FRAMES
         self._finger_indices = [FINGERS.index(f) for f in self._params.fingers]
-        self._frames = [plant.GetFrameByName(frames[f], hand) for f in self._params.fingers]
-        joints = [plant.get_joint_actuator(a).joint() for a in plant.GetJointActuatorIndices(hand)]
-        self._q_indices = np.array([j.position_start() for j in joints])
-        self._v_indices = np.array([j.velocity_start() for j in joints])
-        self._lower = np.concatenate([j.position_lower_limits() for j in joints])
-        self._upper = np.concatenate([j.position_upper_limits() for j in joints])
+        self._frames = [plant.GetFrameByName(frames[f], joints.instance)
+                        for f in self._params.fingers]
+        self._q_indices, self._v_indices = joints.q_indices, joints.v_indices
+        self._lower, self._upper = joints.lower, joints.upper
         self._scratch_plant_context = plant.CreateDefaultContext()
         default_q = plant.GetPositions(self._scratch_plant_context)[self._q_indices]
         n_hand = len(joints)

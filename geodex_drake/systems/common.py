@@ -76,6 +76,25 @@ class ObjectParams:
                              f"{self.torque_tolerance!r}")
 
 
+class HandJoints:
+    """The hand's actuated joints in actuator order: the model instance, the joints'
+    q_indices and v_indices in the plant's state, and their position limits lower and
+    upper [rad]. hand_model_instance None: the plant's "allegro_hand"."""
+
+    def __init__(self, plant, hand_model_instance=None):
+        self.instance = (hand_model_instance if hand_model_instance is not None
+                         else plant.GetModelInstanceByName("allegro_hand"))
+        joints = [plant.get_joint_actuator(a).joint()
+                  for a in plant.GetJointActuatorIndices(self.instance)]
+        self.q_indices = np.array([j.position_start() for j in joints])
+        self.v_indices = np.array([j.velocity_start() for j in joints])
+        self.lower = np.concatenate([j.position_lower_limits() for j in joints])
+        self.upper = np.concatenate([j.position_upper_limits() for j in joints])
+
+    def __len__(self):
+        return len(self.q_indices)
+
+
 def check_positive(owner: str, **values) -> None:
     for name, value in values.items():
         if not np.isfinite(value) or value <= 0:

@@ -1,0 +1,161 @@
+"""EffortCheck: flags the tactile readings that the fingers' joint effort shows to be low."""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
+from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
+from geodex_drake.sensing import effort_contact_force, understated_readings
+from geodex_drake.systems.common import (HandJoints, check_fingers, check_positive,
+                                         touching_fingers)
+
+
+@dc.dataclass
+class EffortCheckParams:
+    """enabled: the station adds the check and feeds its lower_bound_fingers to the
+    estimators' `saturated` input (default off: the sensor's flags alone). margin [N]: how
+    far below the effort's normal force a reading must be to be doubted; 1.5 N is three
+    times the planner's sigma (0.5 N), a reading error the sensor model does not allow
+    for. joint_limit_clearance [rad]: a joint this close to a limit is left out (the limit
+    carries part of its torque; Drake's limits act at the limit, and the wrench's thumb
+    rests 1.5 mrad from its first joint's upper limit while its last joint sits 10 mrad
+    from its lower one, free). min_singular_value [m]: the free joints' J^T must have
+    singular values of at least this for the effort to determine the force. period [s]:
+    the update period. fingers: the fingers of the grasp."""
+
+    enabled: bool = False
+    margin: float = 1.5
+    joint_limit_clearance: float = 0.005
+    min_singular_value: float = 1e-3
+    period: float = 0.01
+    fingers: list[str] = dc.field(default_factory=lambda: list(FINGERS))
+
+    def check(self) -> None:
+        """Raises ValueError naming a field whose value the check cannot use."""
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"EffortCheckParams.enabled must be true or false, got "
+                             f"{self.enabled!r}")
+        if not np.isfinite(self.joint_limit_clearance) or self.joint_limit_clearance < 0:
+            raise ValueError(f"EffortCheckParams.joint_limit_clearance must be finite and >= 0, "
+                             f"got {self.joint_limit_clearance!r}")
+        check_positive("EffortCheckParams", margin=self.margin,
+                       min_singular_value=self.min_singular_value, period=self.period)
+
+
+class EffortCheck(LeafSystem):
+    """Which fingertip readings are lower bounds of their normal force: those the sensor
+    flags as saturated, and those more than params.margin below the normal force the
+    finger's joint effort implies (sensing.effort: J^T f = tau by least squares over the
+    joints away from their limits, quasi-static). The paper's failures were readings that
+    stayed at a level "despite the torque applied by the finger joint"; a fingertip whose
+    loaded taxels are dead stalls below its saturation level, where the sensor cannot tell.
+
+    .. pydrake_system::
+        name: EffortCheck
+        input_ports:
+        - plant_state
+        - hand_actuation
+        - finger_forces
+        - contact_normals_W
+        - in_contact
+        - saturated (optional)
+        output_ports:
+        - lower_bound_fingers
+        - understated
+        - effort_normal_forces
+
+    plant_state: the plant's [q; v] (plant.get_state_output_port()), for the Jacobians
+        and gravity.
+    hand_actuation: (n_hand,) the torques the hand's actuators apply, PD included
+        (plant.get_net_actuation_output_port(hand)), in actuator order [N*m]; on hardware,
+        the commanded torques.
+    finger_forces: (4,) the fingertips' normal-force readings [N].
+    contact_normals_W: (4 * 3,) the sensed unit normals, into the object.
+    in_contact: (4,) 1 where the fingertip touches.
+    saturated: (4,) the sensor's saturation flags (TactileSensorModel.saturated);
+        optional, unconnected none.
+    lower_bound_fingers: (4,) 1 for a touching grasp finger that is saturated or
+        understated, else 0: the ForceEstimator's `saturated` input.
+    understated: (4,) 1 where the effort alone doubts the reading.
+    effort_normal_forces: (4,) n_i . f_i of the effort's force [N]; 0 where it is not
+        determined (not touching, not in the grasp, fewer than three free joints).
+
+    The fingertip point is the fingertip frame's origin (the feed-forward's, at most the
+    skin's radius from the contact). Held in discrete state, updated every period. This
+    system keeps a scratch plant context, so it supports one context at a time.
+    """
+
+    def __init__(self, plant, *, params: EffortCheckParams, hand_model_instance=None):
+        super().__init__()
+        params.check()
+        self._params = dc.replace(params, fingers=check_fingers(
+            params.fingers, name="EffortCheckParams.fingers"))
+        self._plant = plant
+        joints = self._joints = HandJoints(plant, hand_model_instance)
+        self._frames = {f: plant.GetFrameByName(FINGERTIP_FRAMES[f], joints.instance)
+                        for f in self._params.fingers}
+        self._context = plant.CreateDefaultContext()
+        n = len(FINGERS)
+        self._plant_state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_positions() + plant.num_velocities())
+        self._actuation = self.DeclareVectorInputPort("hand_actuation", len(joints))
+        self._readings = self.DeclareVectorInputPort("finger_forces", n)
+        self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
+        self._in_contact = self.DeclareVectorInputPort("in_contact", n)
+        self._saturated = self.DeclareVectorInputPort("saturated", n)
+        self._state = self.DeclareDiscreteState(3 * n)  # [lower bound; understated; effort]
+        self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
+        for k, name in enumerate(("lower_bound_fingers", "understated",
+                                  "effort_normal_forces")):
+            self.DeclareVectorOutputPort(
+                name, n, lambda context, output, k=k: output.SetFromVector(
+                    context.get_discrete_state(self._state).value()[k * n:(k + 1) * n]),
+                prerequisites_of_calc={self.xd_ticket()})
+
+    def get_plant_state_input_port(self): return self._plant_state
+    def get_hand_actuation_input_port(self): return self._actuation
+    def get_finger_forces_input_port(self): return self._readings
+    def get_contact_normals_input_port(self): return self._normals
+    def get_in_contact_input_port(self): return self._in_contact
+    def get_saturated_input_port(self): return self._saturated
+    def get_lower_bound_fingers_output_port(self): return self.GetOutputPort("lower_bound_fingers")
+    def get_understated_output_port(self): return self.GetOutputPort("understated")
+    def get_effort_normal_forces_output_port(self):
+        return self.GetOutputPort("effort_normal_forces")
+
+    def check(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lower_bound_fingers, understated, effort_normal_forces), (4,) each, from the
+        inputs now."""
+        n = len(FINGERS)
+        plant, scratch = self._plant, self._context
+        plant.SetPositionsAndVelocities(scratch, self._plant_state.Eval(context))
+        tau = (np.asarray(self._actuation.Eval(context))
+               + plant.CalcGravityGeneralizedForces(scratch)[self._joints.v_indices])
+        q = plant.GetPositions(scratch)[self._joints.q_indices]
+        clearance = self._params.joint_limit_clearance
+        free = (q - self._joints.lower > clearance) & (self._joints.upper - q > clearance)
+        normals = np.reshape(self._normals.Eval(context), (n, 3))
+        readings = np.asarray(self._readings.Eval(context), dtype=float)
+        touching = touching_fingers(self._in_contact.Eval(context), self._params.fingers)
+        effort, known = np.zeros(n), np.zeros(n, dtype=bool)
+        world = plant.world_frame()
+        for i in touching:
+            J = plant.CalcJacobianTranslationalVelocity(
+                scratch, JacobianWrtVariable.kV, self._frames[FINGERS[i]], np.zeros(3),
+                world, world)[:, self._joints.v_indices]
+            joints = np.flatnonzero(np.any(J != 0.0, axis=0))  # the finger's own joints
+            force = effort_contact_force(J[:, joints], tau[joints], free[joints],
+                                         min_singular_value=self._params.min_singular_value)
+            if force is not None:
+                effort[i], known[i] = normals[i] @ force, True
+        understated = understated_readings(readings, effort, known, self._params.margin)
+        lower = understated.copy()
+        if self._saturated.HasValue(context):
+            lower[touching] |= np.asarray(self._saturated.Eval(context))[touching] > 0.5
+        return lower.astype(float), understated.astype(float), effort
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate(self.check(context)))
