@@ -73,9 +73,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
             the fingers' forces that turn the object toward its reference angle, and the
             controller gets their sum.
         effort_check: EffortCheckParams; enabled, an EffortCheck (named effort_check) reads
-            the hand's joint effort, and the estimators' `saturated` input gets its
+            the hand's joint effort: the estimators' `saturated` input gets its
             lower_bound_fingers (the sensor's flags, and the readings the effort shows to
-            be low) in place of the sensor's flags.
+            be low) in place of the sensor's flags, and every system's in_contact its
+            in_contact (the sensor's, and the blind fingertips that push).
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"feedback must be one of {FEEDBACK}, got {feedback!r}")
@@ -105,6 +106,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     builder.Connect(plant.get_body_poses_output_port(), pose.get_body_poses_input_port())
     check = None
     lower_bounds = sensor.get_saturated_output_port()
+    in_contact = sensor.get_in_contact_output_port()
     if effort_check is not None and effort_check.enabled:
         check = builder.AddNamedSystem("effort_check", EffortCheck(
             plant, params=effort_check, hand_model_instance=hand))
@@ -119,6 +121,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                 (sensor.get_saturated_output_port(), check.get_saturated_input_port())):
             builder.Connect(output, input_port)
         lower_bounds = check.get_lower_bound_fingers_output_port()
+        in_contact = check.get_in_contact_output_port()
 
     def add_estimator(name, params):
         system = builder.AddNamedSystem(name, ForceEstimator(
@@ -126,8 +129,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         builder.Connect(sensor.get_finger_forces_output_port(),
                         system.get_finger_forces_input_port())
         builder.Connect(lower_bounds, system.get_saturated_input_port())
-        _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
-                          planned_extrinsic)
+        _connect_contacts(builder, sensor, in_contact, pose, system, extrinsic_points,
+                          extrinsic_normals, planned_extrinsic)
         return system
 
     estimator_system = add_estimator("force_estimator", estimator)
@@ -136,8 +139,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         params=planner, object_params=object_params, num_extrinsic=num_extrinsic,
         trajectory=planned_contacts))
     if planned_contacts is None:
-        _connect_contacts(builder, sensor, pose, planner_system, extrinsic_points,
-                          extrinsic_normals)
+        _connect_contacts(builder, sensor, in_contact, pose, planner_system,
+                          extrinsic_points, extrinsic_normals)
     builder.Connect(planner_system.get_desired_forces_output_port(),
                     estimator_system.get_prior_forces_input_port())
 
@@ -161,7 +164,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                         tracker.get_contact_points_input_port())
         builder.Connect(sensor.get_contact_normals_output_port(),
                         tracker.get_contact_normals_input_port())
-        builder.Connect(sensor.get_in_contact_output_port(), tracker.get_in_contact_input_port())
+        builder.Connect(in_contact, tracker.get_in_contact_input_port())
         desired = tracker.get_desired_forces_output_port()
     _connect_finger_part(builder, desired, controller.get_desired_forces_input_port(),
                          num_extrinsic)
@@ -173,7 +176,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                     controller.get_observable_input_port())
     builder.Connect(sensor.get_contact_normals_output_port(),
                     controller.get_contact_normals_input_port())
-    builder.Connect(sensor.get_in_contact_output_port(), controller.get_in_contact_input_port())
+    builder.Connect(in_contact, controller.get_in_contact_input_port())
     builder.Connect(plant.get_state_output_port(), controller.get_plant_state_input_port())
     builder.Connect(controller.get_hand_desired_state_output_port(),
                     plant.get_desired_state_input_port(hand))
@@ -185,15 +188,15 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
                          pivot_tracker=tracker, effort_check=check)
 
 
-def _connect_contacts(builder, sensor, pose, system, extrinsic_points, extrinsic_normals,
-                      planned: PlannedContacts | None = None):
-    """Connects the sensed contacts and the extrinsic ones: constant, or (`planned`)
-    following the planned contacts in time."""
+def _connect_contacts(builder, sensor, in_contact, pose, system, extrinsic_points,
+                      extrinsic_normals, planned: PlannedContacts | None = None):
+    """Connects the sensed contacts (which fingers touch: the `in_contact` output port) and
+    the extrinsic ones: constant, or (`planned`) following the planned contacts in time."""
     builder.Connect(sensor.get_contact_points_output_port(),
                     system.get_contact_points_input_port())
     builder.Connect(sensor.get_contact_normals_output_port(),
                     system.get_contact_normals_input_port())
-    builder.Connect(sensor.get_in_contact_output_port(), system.get_in_contact_input_port())
+    builder.Connect(in_contact, system.get_in_contact_input_port())
     builder.Connect(pose.get_pose_output_port(), system.get_X_WO_input_port())
     if not len(extrinsic_points):
         return

@@ -94,10 +94,14 @@ def _check(plant, x, actuation, readings, *, in_contact=(0, 1, 1, 0), saturated=
     system.get_in_contact_input_port().FixValue(context, list(in_contact))
     if saturated is not None:
         system.get_saturated_input_port().FixValue(context, saturated)
-    update = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
-    np.testing.assert_array_equal(system.get_lower_bound_fingers_output_port().Eval(context),
+    np.testing.assert_array_equal(system.get_understated_output_port().Eval(context),
                                   0.0)  # the state, before the update
-    return update.reshape(3, 4)  # lower bound, understated, effort normal force
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context).value())
+    outputs = [system.GetOutputPort(name).Eval(context) for name in (
+        "lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")]
+    for output, checked in zip(outputs, system.check(context)):
+        np.testing.assert_array_equal(output, checked)
+    return outputs  # lower bound, understated, effort normal force, in contact
 
 
 def test_effort_check_flags_a_reading_far_below_the_index_finger_s_effort(hand_plant):
@@ -109,21 +113,32 @@ def test_effort_check_flags_a_reading_far_below_the_index_finger_s_effort(hand_p
     x, J, tau_g = _index_press(hand_plant)
     f = np.array([1.0, 0.0, -4.0])  # ON the object; n = (0, 0, -1) into it
     actuation = J.T @ f - tau_g
-    lower, understated, effort = _check(hand_plant, x, actuation, [0.0, 2.0, 0.0, 0.0])
+    lower, understated, effort, touching = _check(hand_plant, x, actuation,
+                                                  [0.0, 2.0, 0.0, 0.0])
     np.testing.assert_allclose(effort[1], 4.0, atol=1e-9)
     np.testing.assert_array_equal(understated, [0, 1, 0, 0])
     np.testing.assert_array_equal(lower, [0, 1, 0, 0])
+    np.testing.assert_array_equal(touching, [0, 1, 1, 0])  # the sensor's
     assert abs(effort[2]) < 0.1  # the middle finger: only its links' gravity, compensated
-    lower, understated, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0])
+    lower, understated, _, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0])
     np.testing.assert_array_equal(understated, 0.0)
-    lower, _, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
-                         saturated=[1, 0, 1, 1])  # thumb: not touching; ring: not in grasp
+    lower, _, _, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
+                            saturated=[1, 0, 1, 1])  # thumb: not touching; ring: not in grasp
     np.testing.assert_array_equal(lower, [0, 0, 1, 0])
-    # Not touching: no effort, no flag.
-    lower, understated, effort = _check(hand_plant, x, actuation, [0.0, 0.0, 0.0, 0.0],
-                                        in_contact=(0, 0, 1, 0))
-    np.testing.assert_array_equal(effort[:2], 0.0)
-    np.testing.assert_array_equal(lower, 0.0)
+
+
+def test_effort_check_finds_a_blind_fingertip_that_pushes(hand_plant):
+    """The index reads nothing (its loaded taxels dead) while its effort says 4 N: it
+    touches, and its reading, 0, is a lower bound. The thumb, not touching and with no
+    effort, stays out (the negative control)."""
+    x, J, tau_g = _index_press(hand_plant)
+    actuation = J.T @ np.array([1.0, 0.0, -4.0]) - tau_g
+    lower, understated, effort, touching = _check(hand_plant, x, actuation, np.zeros(4),
+                                                  in_contact=(0, 0, 1, 0))
+    np.testing.assert_allclose(effort[1], 4.0, atol=1e-9)
+    np.testing.assert_array_equal(touching, [0, 1, 1, 0])
+    np.testing.assert_array_equal(lower, [0, 1, 0, 0])
+    np.testing.assert_array_equal(understated, [0, 1, 0, 0])
 
 
 def test_effort_check_leaves_out_a_joint_at_its_limit(hand_plant):
@@ -138,16 +153,17 @@ def test_effort_check_leaves_out_a_joint_at_its_limit(hand_plant):
     actuation = J.T @ f - tau_g
     actuation[3] += 0.3
     fingers = ["thumb", "index", "middle"]
-    _, _, effort = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
-                          params=EffortCheckParams(enabled=True, fingers=fingers))
+    _, _, effort, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
+                             params=EffortCheckParams(enabled=True, fingers=fingers))
     np.testing.assert_allclose(effort[1], 3.0, atol=1e-9)
-    _, _, effort = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
-                          params=EffortCheckParams(enabled=True, fingers=fingers,
-                                                   joint_limit_clearance=0.0))
+    _, _, effort, _ = _check(hand_plant, x, actuation, [0.0, 3.0, 0.0, 0.0],
+                             params=EffortCheckParams(enabled=True, fingers=fingers,
+                                                      joint_limit_clearance=0.0))
     assert abs(effort[1] - 3.0) > 0.1
     lower_limit = float(hand_plant.GetJointByName("joint_0").position_lower_limits()[0])
     x, J, tau_g = _index_press(hand_plant, (lower_limit, 0.4, 0.3, 0.2))
-    lower, understated, effort = _check(hand_plant, x, J.T @ f - tau_g, [0.0, 0.5, 0.0, 0.0])
+    lower, understated, effort, _ = _check(hand_plant, x, J.T @ f - tau_g,
+                                           [0.0, 0.5, 0.0, 0.0])
     assert effort[1] == 0.0 and understated[1] == 0.0 and lower[1] == 0.0
 
 

@@ -44,13 +44,18 @@ class EffortCheckParams:
                        min_singular_value=self.min_singular_value, period=self.period)
 
 
+OUTPUTS = ("lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")
+
+
 class EffortCheck(LeafSystem):
     """Which fingertip readings are lower bounds of their normal force: those the sensor
     flags as saturated, and those more than params.margin below the normal force the
     finger's joint effort implies (sensing.effort: J^T f = tau by least squares over the
     joints away from their limits, quasi-static). The paper's failures were readings that
     stayed at a level "despite the torque applied by the finger joint"; a fingertip whose
-    loaded taxels are dead stalls below its saturation level, where the sensor cannot tell.
+    loaded taxels are dead stalls below its saturation level, where the sensor cannot tell,
+    or reads nothing at all while it pushes: such a grasp finger touches (`in_contact`),
+    and its reading, zero, is a lower bound too.
 
     .. pydrake_system::
         name: EffortCheck
@@ -65,6 +70,7 @@ class EffortCheck(LeafSystem):
         - lower_bound_fingers
         - understated
         - effort_normal_forces
+        - in_contact
 
     plant_state: the plant's [q; v] (plant.get_state_output_port()), for the Jacobians
         and gravity.
@@ -72,19 +78,28 @@ class EffortCheck(LeafSystem):
         (plant.get_net_actuation_output_port(hand)), in actuator order [N*m]; on hardware,
         the commanded torques.
     finger_forces: (4,) the fingertips' normal-force readings [N].
-    contact_normals_W: (4 * 3,) the sensed unit normals, into the object.
-    in_contact: (4,) 1 where the fingertip touches.
+    contact_normals_W: (4 * 3,) the sensed unit normals, into the object (the pad normal
+        where the fingertip reads nothing: TactileSensorModel.contact_normals_W).
+    in_contact: (4,) 1 where the fingertip reads a contact (the sensor's).
     saturated: (4,) the sensor's saturation flags (TactileSensorModel.saturated);
         optional, unconnected none.
-    lower_bound_fingers: (4,) 1 for a touching grasp finger that is saturated or
-        understated, else 0: the ForceEstimator's `saturated` input.
-    understated: (4,) 1 where the effort alone doubts the reading.
-    effort_normal_forces: (4,) n_i . f_i of the effort's force [N]; 0 where it is not
-        determined (not touching, not in the grasp, fewer than three free joints).
+    lower_bound_fingers: (4,) 1 for a grasp finger that touches (`in_contact` below) and is
+        saturated or understated, else 0: the ForceEstimator's `saturated` input.
+    understated: (4,) 1 for a grasp finger whose reading is more than margin below its
+        effort's normal force.
+    effort_normal_forces: (4,) n_i . f_i of the effort's force along the sensed normal [N];
+        0 where it is not determined (not in the grasp, fewer than three free joints).
+    in_contact: (4,) the sensor's in_contact, and 1 for an understated grasp finger (a
+        blind contact): the station gives it to the estimators, the planner and the
+        controller in place of the sensor's. A blind fingertip's contact point is the
+        sensor's, its frame's origin (the skin's radius, 12 mm, inside the true contact).
 
     The fingertip point is the fingertip frame's origin (the feed-forward's, at most the
-    skin's radius from the contact). Held in discrete state, updated every period. This
-    system keeps a scratch plant context, so it supports one context at a time.
+    skin's radius from the contact). The effort's part (understated, effort_normal_forces)
+    is held in discrete state, updated every period; lower_bound_fingers and in_contact
+    combine it with the sensor's in_contact and saturated inputs as they are, so the
+    sensor's own flags pass without delay. This system keeps a scratch plant context, so
+    it supports one context at a time.
     """
 
     def __init__(self, plant, *, params: EffortCheckParams, hand_model_instance=None):
@@ -105,14 +120,16 @@ class EffortCheck(LeafSystem):
         self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
         self._in_contact = self.DeclareVectorInputPort("in_contact", n)
         self._saturated = self.DeclareVectorInputPort("saturated", n)
-        self._state = self.DeclareDiscreteState(3 * n)  # [lower bound; understated; effort]
+        # The state: [understated; effort normal forces], what the effort says.
+        self._state = self.DeclareDiscreteState(2 * n)
         self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
-        for k, name in enumerate(("lower_bound_fingers", "understated",
-                                  "effort_normal_forces")):
+        self._grasp = np.isin(np.arange(n), [FINGERS.index(f) for f in self._params.fingers])
+        for name, calc in (("lower_bound_fingers", lambda c: self._flags(c, self._held(c))[0]),
+                           ("understated", lambda c: self._held(c)),
+                           ("effort_normal_forces", lambda c: self._held(c, effort=True)),
+                           ("in_contact", lambda c: self._flags(c, self._held(c))[1])):
             self.DeclareVectorOutputPort(
-                name, n, lambda context, output, k=k: output.SetFromVector(
-                    context.get_discrete_state(self._state).value()[k * n:(k + 1) * n]),
-                prerequisites_of_calc={self.xd_ticket()})
+                name, n, lambda context, output, calc=calc: output.SetFromVector(calc(context)))
 
     def get_plant_state_input_port(self): return self._plant_state
     def get_hand_actuation_input_port(self): return self._actuation
@@ -124,10 +141,18 @@ class EffortCheck(LeafSystem):
     def get_understated_output_port(self): return self.GetOutputPort("understated")
     def get_effort_normal_forces_output_port(self):
         return self.GetOutputPort("effort_normal_forces")
+    def get_in_contact_output_port(self): return self.GetOutputPort("in_contact")
 
-    def check(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(lower_bound_fingers, understated, effort_normal_forces), (4,) each, from the
-        inputs now."""
+    def check(self, context) -> tuple:
+        """The outputs (lower_bound_fingers, understated, effort_normal_forces, in_contact),
+        (4,) each, from the inputs now (the outputs hold the effort's part from the last
+        update, and combine it with the sensor's inputs as they are)."""
+        understated, effort = self._effort(context)
+        lower, touching = self._flags(context, understated)
+        return lower, understated, effort, touching
+
+    def _effort(self, context):
+        """(understated, effort normal forces) (4,) each from the inputs now."""
         n = len(FINGERS)
         plant, scratch = self._plant, self._context
         plant.SetPositionsAndVelocities(scratch, self._plant_state.Eval(context))
@@ -138,10 +163,9 @@ class EffortCheck(LeafSystem):
         free = (q - self._joints.lower > clearance) & (self._joints.upper - q > clearance)
         normals = np.reshape(self._normals.Eval(context), (n, 3))
         readings = np.asarray(self._readings.Eval(context), dtype=float)
-        touching = touching_fingers(self._in_contact.Eval(context), self._params.fingers)
         effort, known = np.zeros(n), np.zeros(n, dtype=bool)
         world = plant.world_frame()
-        for i in touching:
+        for i in np.flatnonzero(self._grasp):
             J = plant.CalcJacobianTranslationalVelocity(
                 scratch, JacobianWrtVariable.kV, self._frames[FINGERS[i]], np.zeros(3),
                 world, world)[:, self._joints.v_indices]
@@ -151,11 +175,24 @@ class EffortCheck(LeafSystem):
             if force is not None:
                 effort[i], known[i] = normals[i] @ force, True
         understated = understated_readings(readings, effort, known, self._params.margin)
-        lower = understated.copy()
+        return understated.astype(float), effort
+
+    def _held(self, context, effort=False) -> np.ndarray:
+        """The state's understated flags (or, with effort, normal forces)."""
+        n = len(FINGERS)
+        value = context.get_discrete_state(self._state).value()
+        return value[n:].copy() if effort else value[:n].copy()
+
+    def _flags(self, context, understated) -> tuple[np.ndarray, np.ndarray]:
+        """(lower_bound_fingers, in_contact) (4,) each: the sensor's flags now and these
+        understated ones (4,)."""
+        doubted = np.asarray(understated) > 0.5
+        touching = (np.asarray(self._in_contact.Eval(context)) > 0.5) | doubted
+        lower = doubted.copy()
         if self._saturated.HasValue(context):
-            lower[touching] |= np.asarray(self._saturated.Eval(context))[touching] > 0.5
-        return lower.astype(float), understated.astype(float), effort
+            lower |= touching & (np.asarray(self._saturated.Eval(context)) > 0.5)
+        return (lower & self._grasp).astype(float), touching.astype(float)
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate(self.check(context)))
+            np.concatenate(self._effort(context)))
