@@ -16,7 +16,9 @@ fed back to the admittance controller is drawn thicker and labelled "fed back".
 
 The scenario's phases (ExperimentResult.phases, experiment.ScenarioPhases) are shaded, with
 their names at the top, and the force error's window (ExperimentResult.force_error_window) is
-a dotted box. The pivots add the object's angle and its reference below (paper Fig. 9, 16,
+a dotted box. Where the estimator took a finger's reading as a lower bound
+(ExperimentResult.lower_bounds: saturated, or doubted by an EffortCheck), that finger's
+normal-force panel has an amber band. The pivots add the object's angle and its reference below (paper Fig. 9, 16,
 17). The title names the scenario, the feedback, the seed and the outcome; the box below
 lists the metrics as `geodex-drake run` prints them (experiment.MetricRows).
 
@@ -61,6 +63,7 @@ _PLANNED = 1e-6  # [N] a desired force above this is a plan
 _SENSED = 0.5  # a sensed normal shorter than this is none (a unit normal, or zero)
 _PHASE_SHADES = (0.06, 0.16)  # the phases' grey, alternating [alpha]
 _ANGLE_COLOR = (0.85, 0.35, 0.0)
+_BOUND_COLOR = (0.95, 0.65, 0.0)  # where a finger's reading was taken as a lower bound
 _ROW = 1.6  # [in] the height of a finger's row
 
 
@@ -123,10 +126,11 @@ def _check_result(result, fingers):
         if value.shape != shape:
             raise ValueError(f"result.{name} must have shape {shape} (time, finger, xyz), "
                              f"got {value.shape}")
-    in_contact = getattr(result, "in_contact", None)
-    if in_contact is not None and np.shape(in_contact) != shape[:2]:
-        raise ValueError(f"result.in_contact must have shape {shape[:2]} (time, finger), got "
-                         f"{np.shape(in_contact)}")
+    for name in ("in_contact", "lower_bounds"):
+        flags = getattr(result, name, None)
+        if flags is not None and np.shape(flags) != shape[:2]:
+            raise ValueError(f"result.{name} must have shape {shape[:2]} (time, finger), got "
+                             f"{np.shape(flags)}")
     if result.feedback not in FEEDBACK:
         raise ValueError(f"result.feedback must be one of {FEEDBACK}, got {result.feedback!r}")
     fingers = (check_fingers(result.fingers, name="result.fingers") if fingers is None
@@ -194,7 +198,8 @@ def ForceTracesFigure(result, *, fingers=None, dpi: int = 100):
             feedback (FEEDBACK), seed (int), fingers (list of finger names), success
             (bool), times (K,) [s]; desired, estimated, raw, true: (K, 4, 3) forces ON the
             object per finger (thumb, index, middle, ring) in W [N]; optionally normals
-            (K, 4, 3) and in_contact (K, 4), phases [(name, start, end)] [s],
+            (K, 4, 3), in_contact (K, 4) and lower_bounds (K, 4), phases
+            [(name, start, end)] [s],
             force_error_window (start, end) [s], object_angle_deg and
             object_angle_reference_deg (K,) [deg] (a pivot) and metrics (a dict, see
             experiment.grasp_metrics); missing or None ones are left out.
@@ -238,7 +243,7 @@ def ForceTracesFigure(result, *, fingers=None, dpi: int = 100):
     for axis in bottom:
         axis.set_xlabel("time [s]")
     rows[0][0].set_xlim(times[0], times[-1])
-    _draw_key(figure.add_subplot(grid[-1, 0]), rows[0][0], phases)
+    _draw_key(figure.add_subplot(grid[-1, 0]), [left for left, _ in rows], phases)
     summary_axis = figure.add_subplot(grid[-1, 1])
     summary_axis.axis("off")
     if text:
@@ -275,6 +280,13 @@ def _draw_finger(pair, result, finger, times, phases, window) -> str | None:
         for axis, values in zip(pair, parts):
             axis.plot(times, values, color=COLORS[signal],
                       label=_label(signal, result.feedback), **style)
+    bounds = getattr(result, "lower_bounds", None)
+    if bounds is not None and np.any(bounds[:, row]):
+        band = pair[0].fill_between(times, 0, 1, where=np.asarray(bounds)[:, row],
+                                    transform=pair[0].get_xaxis_transform(), step="post",
+                                    color=_BOUND_COLOR, alpha=0.25, linewidth=0, zorder=1,
+                                    label="reading taken as a lower bound")
+        band.set_gid("lower bound")
     along = {"sensed": "", "planned": " (n: plan)", None: " (no normal)"}[source]
     pair[0].set_ylabel(f"{finger}{along}\nnormal force [N]")
     pair[1].set_ylabel("tangential force [N]")
@@ -306,11 +318,17 @@ def _draw_angle(axis, result, times, phases):
 
 
 def _draw_key(axis, traced, phases):
-    """The traces' legend (those of the axes `traced`) on the empty axes `axis`."""
+    """The traces' legend (those of the axes in `traced`, each label once) on the empty
+    axes `axis`."""
     from matplotlib.patches import Patch
 
     axis.axis("off")
-    handles, labels = traced.get_legend_handles_labels()
+    handles, labels = [], []
+    for traced_axis in traced:
+        for handle, label in zip(*traced_axis.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
     if phases:
         handles.append(Patch(color="0.5", alpha=_PHASE_SHADES[1], linewidth=0))
         labels.append("phases")

@@ -207,6 +207,25 @@ def test_a_pivot_adds_its_angle_across_both_columns():
     assert [axes["index", c].get_xlabel() for c in ("normal", "tangential")] == ["time [s]"] * 2
 
 
+def test_a_reading_taken_as_a_lower_bound_is_banded_on_its_finger_only():
+    result = synthetic_result()
+    bounds = np.zeros(result.in_contact.shape, dtype=bool)
+    bounds[100:200, FINGERS.index("index")] = True
+    axes = force_axes(ForceTracesFigure(dc.replace(result, lower_bounds=bounds)))
+    (band,) = [c for c in axes["index", "normal"].collections if c.get_gid() == "lower bound"]
+    x = band.get_paths()[0].vertices[:, 0]
+    assert x.min() == pytest.approx(1.0) and x.max() == pytest.approx(1.99)  # the samples
+    for finger in ("thumb", "middle"):
+        assert not [c for c in axes[finger, "normal"].collections
+                    if c.get_gid() == "lower bound"]
+    figure = ForceTracesFigure(dc.replace(result, lower_bounds=bounds))
+    (key,) = [axis.get_legend() for axis in figure.axes if axis.get_legend() is not None]
+    assert "reading taken as a lower bound" in [t.get_text() for t in key.get_texts()]
+    unbanded = ForceTracesFigure(result)  # no flags: no band, no legend entry
+    assert not [c for axis in unbanded.axes for c in axis.collections
+                if c.get_gid() == "lower bound"]
+
+
 def test_plot_force_traces_writes_a_small_png(tmp_path):
     path = PlotForceTraces(synthetic_result(), tmp_path / "grasp.png")
     assert path == tmp_path / "grasp.png"
@@ -222,6 +241,7 @@ def test_plot_force_traces_checks_its_input(tmp_path):
     for changed, message in [({"true": result.true[:, :3]}, "result.true must have shape"),
                              ({"normals": result.normals[:10]}, "result.normals must have"),
                              ({"in_contact": result.in_contact[:, :2]}, "result.in_contact"),
+                             ({"lower_bounds": result.in_contact[:5]}, "result.lower_bounds"),
                              ({"feedback": "ideal"}, "result.feedback"),
                              ({"phases": [("grasp", 2.0, 1.0)]}, r"result.phases\[0\]"),
                              ({"force_error_window": (3.0, 1.0)}, "force_error_window")]:
