@@ -18,7 +18,8 @@ robust to contact uncertainty costs in normal force.
 Geometric columns: "geometric" is `plan_trajectory_arrays` (the plans as stacked
 arrays, a step's Plan made on demand), "list" is `plan_trajectory` (a list of
 Plan objects), "per-step" is `plan_forces` in a loop, warm-started. All three
-return the same plans (tests/test_fast_planner.py).
+return the same plans (tests/test_fast_planner.py). "uncertain" is "geometric" robust to
+contact uncertainty too (BENCH_CONTACT_UNCERTAINTY: other plans, more normal force).
 
 With `progress`, both say on stderr what they are timing (`ProgressLine`), in the style of
 the simulation's progress line: redrawn in place on a terminal; otherwise a line per stage
@@ -192,6 +193,20 @@ def time_geometric_list(positions, normals) -> float:
     return time.perf_counter() - start
 
 
+# The contact uncertainty of the benchmark's "uncertain" column (issue 16): +-2 mm and +-5 deg
+# on moving_grasp_arrays' cylinder (radius 3 cm, so the 2 mm also turns the normal).
+BENCH_CONTACT_UNCERTAINTY = dict(position=0.002, normal=math.radians(5.0), curvature=1 / 0.03)
+
+
+def time_geometric_uncertain(positions, normals) -> float:
+    """The trajectory planner (arrays) robust to BENCH_CONTACT_UNCERTAINTY as well."""
+    start = time.perf_counter()
+    trajectory = ContactTrajectory(positions=positions, normals=normals, **TABLE2_OBJECT)
+    plan_trajectory_arrays(trajectory, contact_uncertainty=ContactUncertainty(
+        **BENCH_CONTACT_UNCERTAINTY), **TABLE2_PLANNER)
+    return time.perf_counter() - start
+
+
 def time_geometric_per_step(positions, normals) -> float:
     """plan_forces called step by step, warm-started from the previous step's rows."""
     start = time.perf_counter()
@@ -260,7 +275,8 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
         methods = {"socp": lambda: time_socp(positions, normals, planner),
                    "geometric": lambda: time_geometric(positions, normals),
                    "geometric_list": lambda: time_geometric_list(positions, normals),
-                   "geometric_per_step": lambda: time_geometric_per_step(positions, normals)}
+                   "geometric_per_step": lambda: time_geometric_per_step(positions, normals),
+                   "geometric_uncertain": lambda: time_geometric_uncertain(positions, normals)}
         stage = f"case {case}/{cases}: Table II, {count} steps"
         say(stage, f"{len(methods)} methods x {repeats} runs")
         methods["geometric"]()  # warm caches and imports
@@ -273,6 +289,8 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
             "ratio_list": median["socp"] / median["geometric_list"],
             "geometric_per_step_s": median["geometric_per_step"],
             "ratio_per_step": median["socp"] / median["geometric_per_step"],
+            "geometric_uncertain_s": median["geometric_uncertain"],
+            "ratio_uncertain": median["socp"] / median["geometric_uncertain"],
             "runs_s": times}
     report["scaling"] = _scaling(planner, repeats, scaling_contacts, scaling_steps,
                                  say=say, first_case=len(steps) + 1, cases=cases)

@@ -82,6 +82,19 @@ def test_any_warm_start_gives_the_optimum(basis):
     assert w @ result.x == pytest.approx(highs(w, G, h).fun, abs=1e-8)
 
 
+def test_a_warm_start_that_is_not_dual_feasible_pivots_from_the_fallback():
+    """min x1 + 2 x2 s.t. x1 >= 0, x2 >= 0, x1 + x2 >= 1: optimum (1, 0). The basis
+    {x1 >= 0, x1 + x2 >= 1} has a negative dual; the fallback {x1 >= 0, x2 >= 0} is dual
+    feasible (not primal), and the dual simplex reaches the optimum from it. Without a
+    fallback, HiGHS decides (the negative control)."""
+    w, G, h = np.array([1.0, 2.0]), np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), \
+        np.array([0.0, 0.0, 1.0])
+    result = solve_lp(w, G, h, basis=(0, 2), fallback_basis=(0, 1))
+    assert result.solver == "simplex" and set(result.basis) == {1, 2}
+    np.testing.assert_allclose(result.x, [1.0, 0.0], atol=1e-12)
+    assert solve_lp(w, G, h, basis=(0, 2)).solver == "highs"
+
+
 def test_degenerate_vertex():
     """Many rows through one vertex (a pyramid apex) must not cycle."""
     k = 12

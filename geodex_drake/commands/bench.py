@@ -114,18 +114,21 @@ def _print_planning(report) -> None:
     print(f"Table II: replanning a 3-finger grasp along a moving contact configuration "
           f"(median of {report['repeats']}, drake {report['drake']})")
     print(f"{'steps':>6} {'SOCP':>10} {'geometric':>10} {'speed-up':>9} {'list':>10} "
-          f"{'speed-up':>9} {'per-step':>10} {'speed-up':>9}   {'paper: SOCP / geometric':>24}")
+          f"{'speed-up':>9} {'per-step':>10} {'speed-up':>9} {'uncertain':>10} {'speed-up':>9}"
+          f"   {'paper: SOCP / geometric':>24}")
     for steps, row in report["steps"].items():
         paper = PAPER_TABLE2.get(int(steps))
         paper_text = f"{paper[0]:.2f} s / {paper[1]:.2f} s" if paper else "-"
         print(f"{steps:>6} {row['socp_s']:>8.4f} s {row['geometric_s']:>8.5f} s "
               f"{row['ratio']:>8.1f}x {row['geometric_list_s']:>8.4f} s {row['ratio_list']:>8.1f}x "
               f"{row['geometric_per_step_s']:>8.4f} s "
-              f"{row['ratio_per_step']:>8.1f}x   {paper_text:>24}")
+              f"{row['ratio_per_step']:>8.1f}x {row['geometric_uncertain_s']:>8.5f} s "
+              f"{row['ratio_uncertain']:>8.1f}x   {paper_text:>24}")
     print("SOCP: Drake MathematicalProgram + Clarabel, rebuilt every step. geometric: the "
           "trajectory planner\n(plan_trajectory_arrays: all steps at once, warm starts checked "
           "in batch, plans as arrays);\nlist: plan_trajectory (a list of Plans); per-step: "
-          "plan_forces in a loop.")
+          "plan_forces in a loop; uncertain: geometric, robust to contact uncertainty\n"
+          "(+-2 mm, +-5 deg on the 3 cm cylinder) as well.")
     print(f"estimator (eq. 5, precomputed per contact configuration): "
           f"{report['estimator_us']:.2f} us a call; "
           f"{report['estimator_with_setup_us']:.1f} us with the set-up")

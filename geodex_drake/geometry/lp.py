@@ -12,7 +12,9 @@ Every answer is certified against its own problem before it is returned:
 - from a basis that is dual feasible (y >= 0) but not primal feasible, which is what
   the previous step's rows are after a small change, a few dual-simplex pivots
   (`_simplex`, on the dual max h^T y s.t. G^T y = w, y >= 0) reach the optimum; the
-  final basis is certified again;
+  final basis is certified again. Where the previous rows are not dual feasible either
+  (the problem moved further), the pivots start from a fallback basis that is (the
+  planner's minimum-force rows);
 - everything else (no dual-feasible start, a stalled or singular pivot, a claim of
   infeasibility, a basis that fails its certificate) is decided by HiGHS
   (scipy.optimize.linprog), whose optimum is certified by its own duals.
@@ -60,14 +62,20 @@ def lp_tolerance(w, h, tolerance: float = 1e-9):
     return tolerance * scale
 
 
-def solve_lp(w, G, h, *, basis=None, tolerance: float = 1e-9) -> LPResult:
-    """Solves min w^T x s.t. G x >= h; `basis` (d row indices) warm-starts it.
+def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
+             tolerance: float = 1e-9) -> LPResult:
+    """Solves min w^T x s.t. G x >= h; `basis` (d row indices) warm-starts it. Where
+    `basis` is not dual feasible (a warm start after the problem moved too far), the dual
+    simplex starts from `fallback_basis` instead, if given and dual feasible (e.g. the
+    planner's minimum-force rows), before HiGHS is asked.
 
     Returns a certified LPResult; raises LPError if HiGHS cannot decide."""
     w, G, h = (np.asarray(a, dtype=float) for a in (w, G, h))
     tol = float(lp_tolerance(w, h, tolerance))
-    if _is_basis(basis, G.shape):
-        start = [int(i) for i in basis]
+    for start in (basis, fallback_basis):
+        if not _is_basis(start, G.shape):
+            continue
+        start = [int(i) for i in start]
         x, y = _vertex(w, G, h, start)
         if _certificate_holds(G, h, x, y, start, tol):
             return LPResult(OPTIMAL, x, tuple(start), y, 0)
@@ -75,6 +83,7 @@ def solve_lp(w, G, h, *, basis=None, tolerance: float = 1e-9) -> LPResult:
             result = _dual_simplex(w, G, h, start, tol)
             if result is not None:
                 return result
+            break  # a stall, or a claim of infeasibility: HiGHS decides
     return _highs(w, G, h, tol / tolerance * _HIGHS_TOLERANCE)
 
 

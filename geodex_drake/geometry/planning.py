@@ -298,10 +298,11 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
             k += accepted
             window = max(_MIN_WINDOW if group.dimension <= 8 else 16, 4 * accepted)
         cost, C_fe, h = problems.lp(t)
-        start = basis if basis is not None and len(basis) == group.dimension \
-            else problems.default_start(t)
+        warm = basis is not None and len(basis) == group.dimension
+        default = problems.default_start(t)
         try:
-            result = solve_lp(cost, C_fe, h, basis=start)
+            result = solve_lp(cost, C_fe, h, basis=basis if warm else default,
+                              fallback_basis=default if warm else None)
         except LPError:
             result = None
         if result is None or result.status != OPTIMAL:
