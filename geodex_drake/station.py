@@ -89,6 +89,10 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
       pivot_tracker.desired_forces_W, pivot_tracker.correction_W: for a pivot with
           tracking (pivot.tracking.gain > 0), the forces the controller gets, the plan
           plus the correction, (3 (4 + E),), and the correction alone, (4 * 3,), in W [N].
+      effort_check.lower_bound_fingers, .understated, .effort_normal_forces, .in_contact:
+          with effort_check.enabled, (4,) each (EffortCheck): the readings taken as lower
+          bounds, those the joint effort doubts, the effort's normal forces [N], and the
+          contacts every system uses (the sensor's, and blind fingertips that push).
     Which of estimated_forces_W and raw_forces.estimated_forces_W is fed back is
     scenario.feedback.
     """
@@ -158,7 +162,12 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
             systems.admittance_controller.get_hand_actuation_output_port(),
             *((systems.pivot_tracker.get_desired_forces_output_port(),
                systems.pivot_tracker.get_correction_output_port())
-              if systems.pivot_tracker is not None else ())):
+              if systems.pivot_tracker is not None else ()),
+            *((systems.effort_check.get_lower_bound_fingers_output_port(),
+               systems.effort_check.get_understated_output_port(),
+               systems.effort_check.get_effort_normal_forces_output_port(),
+               systems.effort_check.get_in_contact_output_port())
+              if systems.effort_check is not None else ())):
         builder.ExportOutput(port, f"{port.get_system().get_name()}.{port.get_name()}")
     diagram = builder.Build()
     diagram.set_name(f"geodex_station_{scenario.name or scenario.object}")

@@ -182,6 +182,30 @@ def _hand_command_motion(feedback):
     return float(np.max(np.abs(q - q0))), torque
 
 
+def test_an_enabled_effort_check_feeds_every_system_its_contacts_and_bounds():
+    """effort_check.enabled: the check's four outputs are exported; both estimators take
+    its lower_bound_fingers, and the estimators, the planner and the controller its
+    in_contact, in place of the sensor's."""
+    scenario = LoadScenario(scenario_name="wrench_grasp",
+                            overrides={"effort_check": {"enabled": True}})
+    diagram = MakeStation(scenario)
+    ports = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    assert ports == OUTPUT_PORTS | {f"effort_check.{name}" for name in (
+        "lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")}
+    check = diagram.GetSubsystemByName("effort_check")
+    source = diagram.connection_map()
+    for name in ("force_estimator", "raw_forces"):
+        system = diagram.GetSubsystemByName(name)
+        assert source[(system, system.get_saturated_input_port().get_index())] == (
+            check, check.get_lower_bound_fingers_output_port().get_index())
+    for name in ("force_estimator", "raw_forces", "force_planner", "admittance_controller"):
+        system = diagram.GetSubsystemByName(name)
+        assert source[(system, system.get_in_contact_input_port().get_index())] == (
+            check, check.get_in_contact_output_port().get_index()), name
+    off = MakeStation(LoadScenario(scenario_name="wrench_grasp"))  # the default: none
+    assert "effort_check" not in {system.get_name() for system in off.GetSystems()}
+
+
 def test_feedback_none_holds_the_grasp_positions_and_reports_no_fed_back_error():
     """The control condition: no force error reaches the controller, no finger closes, so
     the commanded hand positions stay where the grasp put them and no planned force is fed
