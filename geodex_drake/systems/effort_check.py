@@ -8,14 +8,14 @@ from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
 from geodex_drake.sensing import effort_contact_force, understated_readings
-from geodex_drake.systems.common import (HandJoints, check_fingers, check_positive,
-                                         touching_fingers)
+from geodex_drake.systems.common import HandJoints, check_fingers, check_positive
 
 
 @dc.dataclass
 class EffortCheckParams:
-    """enabled: the station adds the check and feeds its lower_bound_fingers to the
-    estimators' `saturated` input (default off: the sensor's flags alone). margin [N]: how
+    """enabled: the station adds the check, feeds its lower_bound_fingers to the
+    estimators' `saturated` input and its in_contact to every system (default off: the
+    sensor's flags alone). margin [N]: how
     far below the effort's normal force a reading must be to be doubted; 1.5 N is three
     times the planner's sigma (0.5 N), a reading error the sensor model does not allow
     for. joint_limit_clearance [rad]: a joint this close to a limit is left out (the limit
@@ -42,9 +42,6 @@ class EffortCheckParams:
                              f"got {self.joint_limit_clearance!r}")
         check_positive("EffortCheckParams", margin=self.margin,
                        min_singular_value=self.min_singular_value, period=self.period)
-
-
-OUTPUTS = ("lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")
 
 
 class EffortCheck(LeafSystem):
