@@ -314,6 +314,14 @@ class Scenario:
                 raise ValueError(f"{key}.fingers={list(fingers)!r} differs from "
                                  f"grasp.fingers={list(self.grasp.fingers)!r}; leave "
                                  f"{key}.fingers unset: the station uses the grasp's fingers")
+        if not self.effort_check.enabled:
+            default = EffortCheckParams(fingers=self.effort_check.fingers)
+            unused = [f.name for f in dc.fields(default)
+                      if getattr(self.effort_check, f.name) != getattr(default, f.name)]
+            if unused:
+                raise ValueError(f"effort_check.{unused[0]}="
+                                 f"{getattr(self.effort_check, unused[0])!r} is not used: "
+                                 f"effort_check.enabled is false")
         for key, check in self._system_checks():
             try:
                 check()

@@ -222,7 +222,12 @@ def test_a_scenario_names_a_bad_effort_check_field():
 
     with pytest.raises(ValueError, match=r"effort_check: EffortCheckParams.margin must be "
                                          r"finite and > 0, got -1"):
-        LoadScenario(scenario_name="wrench_grasp", overrides={"effort_check": {"margin": -1.0}})
+        LoadScenario(scenario_name="wrench_grasp",
+                     overrides={"effort_check": {"enabled": True, "margin": -1.0}})
+    with pytest.raises(ValueError, match=r"effort_check.margin=2.0 is not used: "
+                                         r"effort_check.enabled is false"):
+        LoadScenario(scenario_name="wrench_grasp", overrides={"effort_check": {"margin": 2.0}})
     with pytest.raises(ValueError, match=r"effort_check.fingers=\['ring'\] differs from "
                                          r"grasp.fingers"):
-        LoadScenario(scenario_name="wrench_grasp", overrides={"effort_check": {"fingers": ["ring"]}})
+        LoadScenario(scenario_name="wrench_grasp",
+                     overrides={"effort_check": {"enabled": True, "fingers": ["ring"]}})
