@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
-NOTEBOOKS = ["01_geometry.ipynb", "02_grasp_in_meshcat.ipynb", "03_socp_vs_geometric.ipynb"]
+NOTEBOOKS = ["01_geometry.ipynb", "02_grasp_in_meshcat.ipynb", "03_socp_vs_geometric.ipynb",
+             "04_saturation.ipynb"]
 CELL_TIMEOUT = 300  # [s]
 
 pytestmark = pytest.mark.notebook
@@ -33,7 +34,7 @@ def _read(name):
     return nbformat.read(NOTEBOOK_DIR / name, as_version=4)
 
 
-def test_the_notebooks_are_the_three_listed():
+def test_the_notebooks_are_the_four_listed():
     assert sorted(path.name for path in NOTEBOOK_DIR.glob("*.ipynb")) == NOTEBOOKS
 
 
