@@ -18,8 +18,8 @@ The scenario's phases (ExperimentResult.phases, experiment.ScenarioPhases) are s
 their names at the top, and the force error's window (ExperimentResult.force_error_window) is
 a dotted box. Where the estimator took a finger's reading as a lower bound
 (ExperimentResult.lower_bounds: saturated, or doubted by an EffortCheck), that finger's
-normal-force panel has an amber band. The pivots add the object's angle and its reference below (paper Fig. 9, 16,
-17). The title names the scenario, the feedback, the seed and the outcome; the box below
+normal-force panel has an amber band. The pivots add the object's angle and its reference
+below (paper Fig. 9, 16, 17). The title names the scenario, the feedback, the seed and the outcome; the box below
 lists the metrics as `geodex-drake run` prints them (experiment.MetricRows).
 
 What the traces show, as read from wrench_grasp and cube_pivot runs (seed 0). A grasp's plan

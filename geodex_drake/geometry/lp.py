@@ -13,8 +13,8 @@ Every answer is certified against its own problem before it is returned:
   the previous step's rows are after a small change, a few dual-simplex pivots
   (`_simplex`, on the dual max h^T y s.t. G^T y = w, y >= 0) reach the optimum; the
   final basis is certified again. Where the previous rows are not dual feasible either
-  (the problem moved further), the pivots start from a fallback basis that is (the
-  planner's minimum-force rows);
+  (the problem moved further), the pivots start from a fallback basis that is dual
+  feasible (the planner's minimum-force rows);
 - everything else (no dual-feasible start, a stalled or singular pivot, a claim of
   infeasibility, a basis that fails its certificate) is decided by HiGHS
   (scipy.optimize.linprog), whose optimum is certified by its own duals.

@@ -34,19 +34,20 @@ def effort_contact_force(J, tau, free, *, min_singular_value: float = 1e-3):
             a determined answer (a finger stretched out along the force cannot tell it).
     Returns None when fewer than three joints are free or they do not determine f.
     """
-    J, tau, free = np.asarray(J, dtype=float), np.asarray(tau, dtype=float), np.asarray(free)
+    J, tau = np.asarray(J, dtype=float), np.asarray(tau, dtype=float)
+    free = np.asarray(free, dtype=bool)
     if J.ndim != 2 or J.shape[0] != 3 or tau.shape != J.shape[1:] or free.shape != tau.shape:
         raise ValueError(f"J must be (3, k) with tau and free (k,), got shapes {J.shape}, "
                          f"{tau.shape} and {free.shape}")
     if not (np.all(np.isfinite(J)) and np.all(np.isfinite(tau))):
         raise ValueError("J and tau must be finite")
-    A = J[:, free.astype(bool)].T                      # (free joints, 3)
+    A = J[:, free].T                                   # (free joints, 3)
     if A.shape[0] < 3:
         return None
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     if s[-1] < min_singular_value:
         return None
-    return Vt.T @ ((U.T @ tau[free.astype(bool)]) / s)
+    return Vt.T @ ((U.T @ tau[free]) / s)
 
 
 def understated_readings(readings, effort_normal_forces, known, margin: float) -> np.ndarray:

@@ -78,7 +78,7 @@ class ObjectParams:
 
 class HandJoints:
     """The hand's actuated joints in actuator order: the model instance, the joints'
-    q_indices and v_indices in the plant's state, and their position limits lower and
+    joint_indices (JointIndex), q_indices and v_indices in the plant's state, and their position limits lower and
     upper [rad]. hand_model_instance None: the plant's "allegro_hand"."""
 
     def __init__(self, plant, hand_model_instance=None):
@@ -86,6 +86,7 @@ class HandJoints:
                          else plant.GetModelInstanceByName("allegro_hand"))
         joints = [plant.get_joint_actuator(a).joint()
                   for a in plant.GetJointActuatorIndices(self.instance)]
+        self.joint_indices = [j.index() for j in joints]
         self.q_indices = np.array([j.position_start() for j in joints])
         self.v_indices = np.array([j.velocity_start() for j in joints])
         self.lower = np.concatenate([j.position_lower_limits() for j in joints])

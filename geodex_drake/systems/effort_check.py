@@ -15,10 +15,9 @@ from geodex_drake.systems.common import HandJoints, check_fingers, check_positiv
 class EffortCheckParams:
     """enabled: the station adds the check, feeds its lower_bound_fingers to the
     estimators' `saturated` input and its in_contact to every system (default off: the
-    sensor's flags alone). margin [N]: how
-    far below the effort's normal force a reading must be to be doubted; 1.5 N is three
-    times the planner's sigma (0.5 N), a reading error the sensor model does not allow
-    for. joint_limit_clearance [rad]: a joint this close to a limit is left out (the limit
+    sensor's flags alone). margin [N]: how far below the effort's normal force a reading
+    must be to be doubted; 1.5 N is three times the planner's sigma (0.5 N), a reading
+    error the sensor model does not allow for. joint_limit_clearance [rad]: a joint this close to a limit is left out (the limit
     carries part of its torque; Drake's limits act at the limit, and the wrench's thumb
     rests 1.5 mrad from its first joint's upper limit while its last joint sits 10 mrad
     from its lower one, free). min_singular_value [m]: the free joints' J^T must have
@@ -108,6 +107,14 @@ class EffortCheck(LeafSystem):
         joints = self._joints = HandJoints(plant, hand_model_instance)
         self._frames = {f: plant.GetFrameByName(FINGERTIP_FRAMES[f], joints.instance)
                         for f in self._params.fingers}
+        # Each finger's own joints (their place in actuator order): those that move its
+        # fingertip, from the kinematic tree.
+        self._finger_joints = {}
+        for f, frame in self._frames.items():
+            tip = frame.body().index()
+            self._finger_joints[f] = np.array([
+                k for k, index in enumerate(joints.joint_indices)
+                if tip in plant.GetBodiesKinematicallyAffectedBy([index])])
         self._context = plant.CreateDefaultContext()
         n = len(FINGERS)
         self._plant_state = self.DeclareVectorInputPort(
@@ -121,12 +128,15 @@ class EffortCheck(LeafSystem):
         self._state = self.DeclareDiscreteState(2 * n)
         self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
         self._grasp = np.isin(np.arange(n), [FINGERS.index(f) for f in self._params.fingers])
-        for name, calc in (("lower_bound_fingers", lambda c: self._flags(c, self._held(c))[0]),
-                           ("understated", lambda c: self._held(c)),
-                           ("effort_normal_forces", lambda c: self._held(c, effort=True)),
-                           ("in_contact", lambda c: self._flags(c, self._held(c))[1])):
+        held = {self.xd_ticket()}  # the effort's part reads the state alone
+        for name, calc, prerequisites in (
+                ("lower_bound_fingers", lambda c: self._flags(c, self._held(c))[0], None),
+                ("understated", lambda c: self._held(c), held),
+                ("effort_normal_forces", lambda c: self._held(c, effort=True), held),
+                ("in_contact", lambda c: self._flags(c, self._held(c))[1], None)):
             self.DeclareVectorOutputPort(
-                name, n, lambda context, output, calc=calc: output.SetFromVector(calc(context)))
+                name, n, lambda context, output, calc=calc: output.SetFromVector(calc(context)),
+                **({} if prerequisites is None else {"prerequisites_of_calc": prerequisites}))
 
     def get_plant_state_input_port(self): return self._plant_state
     def get_hand_actuation_input_port(self): return self._actuation
@@ -166,7 +176,7 @@ class EffortCheck(LeafSystem):
             J = plant.CalcJacobianTranslationalVelocity(
                 scratch, JacobianWrtVariable.kV, self._frames[FINGERS[i]], np.zeros(3),
                 world, world)[:, self._joints.v_indices]
-            joints = np.flatnonzero(np.any(J != 0.0, axis=0))  # the finger's own joints
+            joints = self._finger_joints[FINGERS[i]]
             force = effort_contact_force(J[:, joints], tau[joints], free[joints],
                                          min_singular_value=self._params.min_singular_value)
             if force is not None:
