@@ -58,7 +58,9 @@ class LPResult:
 def lp_tolerance(w, h, tolerance: float = 1e-9):
     """The absolute tolerance of an LP's certificate: `tolerance` times its scale,
     max(1, |h|, |w|) (batched over a last axis when w is (d, L) and h (m, L))."""
-    scale = np.maximum(np.maximum(np.max(np.abs(h), axis=0), np.max(np.abs(w), axis=0)), 1.0)
+    if np.ndim(h) == 1:  # one LP: Python floats (this is on every solve's path)
+        return tolerance * max(float(abs(h).max()), float(abs(w).max()), 1.0)
+    scale = np.maximum(np.maximum(abs(h).max(axis=0), abs(w).max(axis=0)), 1.0)
     return tolerance * scale
 
 
@@ -79,7 +81,7 @@ def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
         x, y = _vertex(w, G, h, start)
         if _certificate_holds(G, h, x, y, start, tol):
             return LPResult(OPTIMAL, x, tuple(start), y, 0)
-        if y is not None and np.all(y >= -tol):  # dual feasible: pivot from it
+        if y is not None and y.min() >= -tol:  # dual feasible: pivot from it
             result = _dual_simplex(w, G, h, start, tol)
             if result is not None:
                 return result
@@ -91,7 +93,7 @@ def _dual_simplex(w, G, h, start, tol) -> LPResult | None:
     """The certified optimum reached by the simplex on the dual from a dual-feasible
     basis, or None where HiGHS must decide (stalled, singular, or no optimum)."""
     try:
-        status, final, pivots = _simplex(G.T, w, -h, start, tol)
+        status, final, pivots = _simplex(G, w, h, start, tol)
     except np.linalg.LinAlgError:
         return None
     if status != OPTIMAL:  # the dual looks unbounded (primal infeasible), or stalled
@@ -116,9 +118,8 @@ def _certificate_holds(G, h, x, y, rows, tol) -> bool:
     row, the basis rows with equality, and y >= 0, to within tol (False for NaN)."""
     if x is None:
         return False
-    slack = G @ x - h
-    return bool(np.all(slack >= -tol) and np.all(np.abs(slack[rows]) <= tol)
-                and np.all(y >= -tol))
+    slack = G @ x - h  # min and max of NaN are NaN, which fails every comparison
+    return bool(slack.min() >= -tol and abs(slack[rows]).max() <= tol and y.min() >= -tol)
 
 
 def check_basis(G, h, w, tol, basis, G_by_step=None):
@@ -162,37 +163,40 @@ def _is_basis(basis, shape) -> bool:
             and all(0 <= int(i) < m for i in basis))
 
 
-def _simplex(A, b, c, basis, tol, max_pivots=None):
-    """Revised simplex on min c^T y s.t. A y = b, y >= 0 from a feasible basis.
+def _simplex(G, w, h, basis, tol, max_pivots=None):
+    """The revised simplex on the dual, max h^T y s.t. G^T y = w, y >= 0, from a dual
+    feasible basis (d rows of G), worked in G's rows: at basis B the primal vertex is
+    x = G_B^-1 h_B, the duals are y_B = w G_B^-1, and the dual's reduced costs are the
+    primal slacks G x - h. A negative slack enters; the ratio test on y_B picks the row
+    that leaves.
 
     Dantzig's rule (the lowest index among reduced costs equal to rounding, so that
     two computations of the same problem in rotated coordinates pivot alike),
     switching to Bland's rule after degenerate pivots, prevents cycling.
     Returns (status, basis, pivots); status None if it did not finish.
     """
-    d, n = A.shape
+    m, d = G.shape
     basis = list(basis)
-    max_pivots = max_pivots or 50 * (n + d)
+    max_pivots = max_pivots or 50 * (m + d)
     degenerate_run = 0
     for pivot in range(max_pivots):
-        A_B_inv = _inv(A[:, basis])
-        y_B = A_B_inv @ b
-        reduced = c - (c[basis] @ A_B_inv) @ A
+        G_B_inv = _inv(G[basis])
+        reduced = G @ (G_B_inv @ h[basis]) - h
         reduced[basis] = 0.0
-        lowest = int(np.argmin(reduced))
+        lowest = int(reduced.argmin())
         if not reduced[lowest] < -tol:
             return OPTIMAL, basis, pivot
         if degenerate_run > d:  # Bland's rule: lowest index enters
-            entering = int(np.argmax(reduced < -tol))
+            entering = int((reduced < -tol).argmax())
         else:  # Dantzig's rule: steepest reduced cost, the first of those equal to
             # within _TIE (so that rounding does not decide between equal columns)
             near = reduced <= reduced[lowest] + _TIE * max(1.0, -float(reduced[lowest]))
-            entering = int(np.argmax(near))
+            entering = int(near.argmax())
         # The ratio test, on Python floats (d is small).
-        direction = (A_B_inv @ A[:, entering]).tolist()
+        direction = (G[entering] @ G_B_inv).tolist()
         threshold = 1e-12 * max(1.0, max(abs(v) for v in direction))
         ratios = [max(y, 0.0) / v if v > threshold else np.inf
-                  for y, v in zip(y_B.tolist(), direction)]
+                  for y, v in zip((w @ G_B_inv).tolist(), direction)]
         step = min(ratios)
         if step == np.inf:
             return UNBOUNDED, basis, pivot
@@ -225,9 +229,10 @@ def _inv(M) -> np.ndarray:
     det = a * m00 + b * m01 + c * m02
     if det == 0.0 or det != det:
         raise np.linalg.LinAlgError("Singular matrix")
-    return np.array([[m00, c * q - b * r, b * g - c * f],
-                     [m01, a * r - c * p, c * e - a * g],
-                     [m02, b * p - a * q, a * f - b * e]]) / det
+    s = 1.0 / det
+    return np.array([m00 * s, (c * q - b * r) * s, (b * g - c * f) * s,
+                     m01 * s, (a * r - c * p) * s, (c * e - a * g) * s,
+                     m02 * s, (b * p - a * q) * s, (a * f - b * e) * s]).reshape(3, 3)
 
 
 def _inverse_parts(A):

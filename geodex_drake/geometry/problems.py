@@ -181,7 +181,7 @@ class RobustProblems:
             FBE = _bmm(FB, E * weights)                     # (3n, n_f, L)
             C_fe = (D @ FB.reshape(3 * n, d * L)).reshape(m, d, L)
             reach = (D @ FBE.reshape(3 * n, -1)).reshape(m, len(fingers), L)
-            h = layout.bounds[:, None] - D @ Ff0 + np.sqrt((reach * reach).sum(axis=1))
+            h = layout.bounds[:, None] - D @ Ff0 + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
             cost = np.sum(NB, axis=0)                       # B^T (stacked normals)
             self.groups.append(Group(d, steps, B, f0, E, C_fe, h, cost,
                                      lp_tolerance(cost, h, tolerance)))
