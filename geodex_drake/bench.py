@@ -341,7 +341,7 @@ TAXELS_PER_CONTACT = 3  # taxels sharing a fingertip's load (an 8 mm point conta
 
 def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
                        spread: float = 0.5, min_force: float = TABLE2_PLANNER["min_force"],
-                       progress: bool = False) -> dict:
+                       clip_fraction: tuple = CLIP_FRACTION, progress: bool = False) -> dict:
     """The estimators' per-finger errors on seeded random grasps with the paper's
     reading errors, nominal and with one finger saturated (issue 16). Returns the figures
     (JSON-ready): cases.{nominal,saturated}.{projection,normal_consistent,
@@ -366,9 +366,10 @@ def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
       each finger's true normal force shared by TAXELS_PER_CONTACT taxels (Dirichlet(2)
       shares), each with a calibration mismatch uniform in [0, 1];
     - the saturated case: the same readings, one finger (uniform) clipped to at most
-      CLIP_FRACTION (0.4-0.7, uniform) of its true normal force and flagged saturated for
-      "saturation_aware" (the others take the clipped reading as a value). Its bound is
-      always feasible: the true force meets it.
+      `clip_fraction` (default CLIP_FRACTION, 0.4-0.7; uniform in it) of its true normal
+      force and flagged saturated for "saturation_aware" (the others take the clipped
+      reading as a value); (0, 0): a dead finger, reading 0. Its bound is always feasible:
+      the true force meets it.
     Every method gets the same prior: `prior` "plan", the plan (as the closed loop's
     ForceEstimator, whose default prior is the planner's desired forces), or "none", zero
     (the paper's eq. 5). With no finger flagged "saturation_aware" is "extrinsic_qp", so
@@ -388,6 +389,13 @@ def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
     for name, value in (("spread", spread), ("min_force", min_force)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    try:
+        low, high = (float(f) for f in clip_fraction)
+    except (TypeError, ValueError):
+        low = high = math.nan
+    if not 0.0 <= low <= high < 1.0:
+        raise ValueError(f"clip_fraction must be (low, high) with 0 <= low <= high < 1, got "
+                         f"{clip_fraction!r}")
     sensor = dc.replace(TactileSensorParams(), **SENSOR_PRESETS["paper"])
     say = ProgressLine("bench estimators", enabled=progress)
     rng = np.random.default_rng(seed)
@@ -410,7 +418,7 @@ def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
         flagged = int(rng.integers(contacts.num_fingers))
         clipped = readings.copy()
         clipped[flagged] = min(readings[flagged],
-                               rng.uniform(*CLIP_FRACTION) * normal_forces[flagged])
+                               rng.uniform(low, high) * normal_forces[flagged])
         draws.append(dict(contacts=contacts, plan=plan, true_forces=true_forces,
                           readings=readings, clipped=clipped, flagged=flagged))
 
@@ -456,7 +464,7 @@ def compare_estimators(*, grasps: int = 500, seed: int = 0, prior: str = "plan",
             "skipped_grasps": skipped, "fingers_per_grasp": [3, 4, 5], "shapes": list(SHAPES),
             "finger_errors_per_case": len(errors["nominal"]["projection"]),
             "prior": prior, "spread": spread, "min_force_N": min_force,
-            "clip_fraction": list(CLIP_FRACTION),
+            "clip_fraction": [low, high],
             "taxels_per_contact": TAXELS_PER_CONTACT,
             "sensor": {name: getattr(sensor, name) for name in (
                 "activation_threshold_range", "hysteresis_range", "force_error_range",

@@ -90,6 +90,31 @@ def test_bench_estimators_writes_the_table_and_the_json_keys(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["bench", "estimators", "--spread", "-1"])
     assert "argument --spread: must be a finite number >= 0, got '-1'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "estimators", "--clip-fraction", "0.2", "1"])
+    assert "argument --clip-fraction: must be a number in [0, 1), got '1'" in \
+        capsys.readouterr().err
+
+
+def test_a_lower_clip_costs_projection_and_not_saturation_aware():
+    """The saturated case's fault is `clip_fraction`: the same grasps and readings with the
+    flagged finger dead (0, 0) instead of read at 40-70% of its load. Projection takes the
+    reading as a value, so its flagged finger's error grows; saturation_aware takes it as a
+    lower bound, 0 or a little more, so its error stays near (the negative control of the
+    comparison, the nominal case, is identical in both)."""
+    reports = {clip: bench.compare_estimators(grasps=60, seed=5, clip_fraction=clip)
+               for clip in ((0.4, 0.7), (0.0, 0.0))}
+    default, dead = reports[(0.4, 0.7)], reports[(0.0, 0.0)]
+    assert default["clip_fraction"] == [0.4, 0.7] and dead["clip_fraction"] == [0.0, 0.0]
+    assert dead["cases"]["nominal"] == default["cases"]["nominal"]
+    flagged = {name: report["flagged_finger"] for name, report in reports.items()}
+    assert flagged[(0.0, 0.0)]["projection"]["p95_N"] > \
+        1.3 * flagged[(0.4, 0.7)]["projection"]["p95_N"]
+    assert flagged[(0.0, 0.0)]["saturation_aware"]["p95_N"] < \
+        1.2 * flagged[(0.4, 0.7)]["saturation_aware"]["p95_N"]
+    for bad in ((0.5, 0.2), (0.0, 1.0), (-0.1, 0.3), "0.2", (0.1,)):
+        with pytest.raises(ValueError, match="clip_fraction must be"):
+            bench.compare_estimators(grasps=1, clip_fraction=bad)
 
 
 class _Terminal(io.StringIO):

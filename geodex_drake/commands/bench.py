@@ -52,6 +52,12 @@ def add_arguments(parser) -> None:
     estimators.add_argument("--min-force", type=_non_negative_float, default=0.5,
                             help="the planner's minimum normal force [N] (default: 0.5, "
                                  "Table II)")
+    estimators.add_argument("--clip-fraction", type=_fraction, nargs=2, metavar=("LOW", "HIGH"),
+                            default=list(CLIP_FRACTION),
+                            help="the saturated case's flagged finger reads at most a fraction "
+                                 "of its load drawn uniformly in [LOW, HIGH] (default: "
+                                 f"{CLIP_FRACTION[0]:g} {CLIP_FRACTION[1]:g}; 0 0: a dead "
+                                 "finger)")
     estimators.add_argument("--json", metavar="FILE", help="write the figures to FILE as JSON")
     _add_quiet_argument(estimators)
 
@@ -64,6 +70,17 @@ def _non_negative_float(text: str) -> float:
         value = math.nan
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    """An argparse type: a number in [0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1), got {text!r}")
     return value
 
 
@@ -83,6 +100,7 @@ def run(args) -> int:
     elif args.benchmark == "estimators":
         report = compare_estimators(grasps=args.grasps, seed=args.seed, prior=args.prior,
                                     spread=args.spread, min_force=args.min_force,
+                                    clip_fraction=tuple(args.clip_fraction),
                                     progress=not args.quiet)
         _print_estimators(report)
     else:
@@ -148,7 +166,7 @@ def _print_planning(report) -> None:
 
 
 def _print_estimators(report) -> None:
-    low, high = (round(100 * f) for f in CLIP_FRACTION)
+    low, high = (round(100 * f) for f in report["clip_fraction"])
     print(f"Estimators on {report['grasps']} seeded random 3-5 finger grasps (seed "
           f"{report['seed']}), the paper's reading errors, prior: {report['prior']}, true "
           f"forces up to {report['spread']:g} x ||plan|| from the plan "
