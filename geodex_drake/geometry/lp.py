@@ -20,9 +20,9 @@ Every answer is certified against its own problem before it is returned:
   (scipy.optimize.linprog), whose optimum is certified by its own duals.
 
 The hand-written simplex keeps its place for speed: HiGHS through scipy costs about
-1.5 ms a call against 10-40 us for a few pivots, which is the difference between the
-trajectory benchmark's ~100x and ~35x over the SOCP (see the README). It never
-decides infeasibility and never returns an answer that is not certified.
+1.5 ms a call against 50-130 us for the 1-6 pivots of the benchmark trajectory's solves,
+the difference between its ~100x and ~35x over the SOCP at 300 steps (see the README).
+It never decides infeasibility and never returns an answer that is not certified.
 """
 
 from __future__ import annotations
