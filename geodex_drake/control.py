@@ -68,7 +68,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         scene_graph: the plant's SceneGraph; given, the sensor reads the shapes a point
             contact presses the skin on from its query (TactileSensorModel's
             geometry_query), else it spreads a point contact's force.
-        pivot, X_WO0: a PivotSpec whose tracking gain is > 0, and the object's pose at its
+        pivot, X_WO0: a PivotSpec whose tracking is enabled, and the object's pose at its
             start: a PivotTracker (named pivot_tracker) then adds to the planned forces
             the fingers' forces that turn the object toward its reference angle, and the
             controller gets their sum.
@@ -151,10 +151,10 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
     feedback_system = raw_system if feedback == "raw" else estimator_system
     desired = planner_system.get_desired_forces_output_port()
     tracker = None
-    if pivot is not None and pivot.tracking.gain > 0:
+    if pivot is not None and pivot.tracking.enabled:
         if X_WO0 is None:
             raise ValueError("X_WO0 (the object's pose at the pivot's start) must be given "
-                             "with a pivot that tracks (pivot.tracking.gain > 0)")
+                             "with a pivot that tracks (pivot.tracking gain or damping > 0)")
         tracker = builder.AddNamedSystem("pivot_tracker", PivotTracker(
             pivot=pivot, X_WO0=X_WO0, params=pivot.tracking, fingers=planner.fingers,
             num_extrinsic=num_extrinsic, min_force=planner.min_force))

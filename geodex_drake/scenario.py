@@ -26,7 +26,7 @@ from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.fingertip_contact import FingertipContact
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
-from geodex_drake.systems.common import FEEDBACK, ObjectParams
+from geodex_drake.systems.common import FEEDBACK, ObjectParams, changed_fields
 from geodex_drake.systems.effort_check import EffortCheckParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
@@ -151,7 +151,7 @@ class PivotSpec:
     waypoints: inverse-kinematics waypoints of the arm and the fingers along it;
     pad_alignment [rad]: as the grasp's, for the fingers' waypoints along the turn.
     tracking: the object-angle loop through the fingers' forces (PivotTrackingParams;
-    gain 0, the default: none)."""
+    gain and damping 0, the default: none)."""
 
     axis: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
     point: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -315,9 +315,8 @@ class Scenario:
                                  f"grasp.fingers={list(self.grasp.fingers)!r}; leave "
                                  f"{key}.fingers unset: the station uses the grasp's fingers")
         if not self.effort_check.enabled:
-            default = EffortCheckParams(fingers=self.effort_check.fingers)
-            unused = [f.name for f in dc.fields(default)
-                      if getattr(self.effort_check, f.name) != getattr(default, f.name)]
+            unused = changed_fields(self.effort_check,
+                                    EffortCheckParams(fingers=self.effort_check.fingers))
             if unused:
                 raise ValueError(f"effort_check.{unused[0]}="
                                  f"{getattr(self.effort_check, unused[0])!r} is not used: "

@@ -87,7 +87,7 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
       admittance_controller.hand_actuation: (16,) the feed-forward joint torques J^T f_des
           in the hand's actuator order [N*m] (added to the hand's PD).
       pivot_tracker.desired_forces_W, pivot_tracker.correction_W: for a pivot with
-          tracking (pivot.tracking.gain > 0), the forces the controller gets, the plan
+          tracking (pivot.tracking.enabled), the forces the controller gets, the plan
           plus the correction, (3 (4 + E),), and the correction alone, (4 * 3,), in W [N].
       effort_check.lower_bound_fingers, .understated, .effort_normal_forces, .in_contact:
           with effort_check.enabled, (4,) each (EffortCheck): the readings taken as lower

@@ -181,6 +181,44 @@ def test_bad_tracking_params_are_named(field, value):
                      overrides={"pivot": {"tracking": {field: float(value)}}})
 
 
+def test_tracking_is_off_only_with_gain_and_damping_zero():
+    """Damping alone is a rate loop, not off; with the tracker off, a changed max_force or
+    period would be ignored, so it is an error naming the field (the defaults pass)."""
+    from geodex_drake.systems.pivot_tracker import PivotTrackingParams
+    assert not PivotTrackingParams().enabled
+    assert PivotTrackingParams(damping=0.5).enabled and PivotTrackingParams(gain=1.0).enabled
+    PivotTrackingParams(max_force=1.0, period=0.01).check()
+    for field, value in (("max_force", 2.0), ("period", 0.02)):
+        with pytest.raises(ValueError, match=rf"PivotTrackingParams\.{field}={value!r} is not "
+                                             r"used: the tracker is off"):
+            PivotTrackingParams(**{field: value}).check()
+        PivotTrackingParams(damping=0.5, **{field: value}).check()
+    with pytest.raises(ValueError, match=r"PivotTrackingParams\.max_force=3.0 is not used"):
+        LoadScenario(scenario_name="cube_pivot", overrides={"pivot": {"tracking": {
+            "gain": 0.0, "damping": 0.0, "max_force": 3.0}}})
+
+
+def test_damping_alone_resists_the_object_turning_faster_than_its_reference():
+    """gain 0, damping 0.5: the cube measured at rest, then 0.05 degree further 10 ms later
+    at t = 1 s (before the turn, the reference at rest) turns at 5 deg/s: the correction
+    is TurningForces of -0.5 N*m*s/rad x that rate (under max_force); at rest it is zero."""
+    from geodex_drake.pivot import TurningForces
+    tracker, context, points, _, _ = _tracker(gain=0.0, damping=0.5)
+    context.SetTime(1.0)
+    tracker.get_X_WO_input_port().FixValue(context, X_WO0)
+    at_start = [np.radians(SPEC.start_angle), 1.0]  # measured at rest, at the start pose
+    context.get_mutable_discrete_state(1).SetFromVector(at_start)
+    at_rest = tracker.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+    assert not np.any(at_rest)
+    turned = TurnAboutPivot(SPEC, X_WO0, 0.05) @ X_WO0
+    tracker.get_X_WO_input_port().FixValue(context, turned)
+    correction = tracker.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value()
+    expected = TurningForces(points[:2], turned @ np.asarray(SPEC.point), SPEC.axis,
+                             -0.5 * np.radians(0.05) / 0.01)
+    assert 0.1 < np.linalg.norm(expected, axis=1).max() < 1.0
+    np.testing.assert_allclose(correction.reshape(4, 3)[:2], expected, atol=1e-12)
+
+
 def _cube_run(duration, **overrides):
     """The cube pivot for `duration` [s]: the angle error [deg] from the turn's start."""
     from geodex_drake.experiment import RunExperiment
@@ -209,7 +247,8 @@ def test_the_cube_tracks_with_the_estimate_and_fails_without_force_control():
     (2 s; measured 0.28), none > 2 deg (4.53); tracking off, the estimate alone > 1 deg
     (2.21): the tracker is what turns it."""
     for overrides, low, high in (({}, 0.0, 1.0), ({"feedback": "none"}, 2.0, 90.0),
-                                 ({"pivot": {"tracking": {"gain": 0.0}}}, 1.0, 90.0)):
+                                 ({"pivot": {"tracking": {"gain": 0.0, "damping": 0.0}}},
+                                  1.0, 90.0)):
         error = _cube_run(10.0, **overrides)
         assert low < np.sqrt(np.mean(error ** 2)) < high, overrides
 

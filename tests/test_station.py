@@ -46,7 +46,7 @@ def test_station_builds_with_named_subsystems_and_ports(name):
     diagram = MakeStation(scenario, meshcat=None, motion=motion)
     names = {system.get_name() for system in diagram.GetSystems()}
     assert SUBSYSTEMS <= names and (scenario.pivot is None) == ("hand_reference" not in names)
-    tracked = scenario.pivot is not None and scenario.pivot.tracking.gain > 0
+    tracked = scenario.pivot is not None and scenario.pivot.tracking.enabled
     assert tracked == ("pivot_tracker" in names) == (name == "cube_pivot")
     tracker_ports = {"pivot_tracker.desired_forces_W", "pivot_tracker.correction_W"}
     assert {diagram.get_output_port(i).get_name()

@@ -102,6 +102,13 @@ def check_positive(owner: str, **values) -> None:
             raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
 
 
+def changed_fields(params, reference) -> list[str]:
+    """The names of the dataclass `params`' fields whose values differ from `reference`'s
+    (the same class): e.g. what a user set on a system that is off, which would be ignored."""
+    return [field.name for field in dc.fields(params)
+            if getattr(params, field.name) != getattr(reference, field.name)]
+
+
 def touching_fingers(in_contact, fingers) -> np.ndarray:
     """Indices (into FINGERS) of the fingers that are used and touch."""
     used = [FINGERS.index(f) for f in fingers]

@@ -9,30 +9,42 @@ from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.pivot import ObjectAngle, ReferenceAngle, TurningForces
-from geodex_drake.systems.common import check_positive, touching_fingers
+from geodex_drake.systems.common import changed_fields, check_positive, touching_fingers
 
 
 @dc.dataclass
 class PivotTrackingParams:
     """gain [N*m/rad] and damping [N*m*s/rad]: the torque about the pivot axis asked of
-    the fingers, gain (theta_ref - theta) + damping (omega_ref - omega); gain 0 (the
-    default) is off, and the station adds no tracker. max_force [N]: the largest force a
-    finger is asked for on top of the plan (the torque is scaled down to keep to it).
-    period [s]: the update period; omega is the angle's change over one period."""
+    the fingers, gain (theta_ref - theta) + damping (omega_ref - omega); both 0 (the
+    default) is off (`enabled` False), and the station adds no tracker. max_force [N]: the
+    largest force a finger is asked for on top of the plan (the torque is scaled down to
+    keep to it). period [s]: the update period; omega is the angle's change over one
+    period. With the tracker off, max_force and period must keep their defaults (check():
+    nothing would use them)."""
 
     gain: float = 0.0
     damping: float = 0.0
     max_force: float = 1.0
     period: float = 0.01
 
+    @property
+    def enabled(self) -> bool:
+        """True when the tracker acts: gain or damping > 0."""
+        return self.gain > 0 or self.damping > 0
+
     def check(self) -> None:
-        """Raises ValueError naming a field whose value the tracker cannot use."""
+        """Raises ValueError naming a field whose value the tracker cannot use, or that it
+        would ignore (max_force or period changed while gain and damping are 0)."""
         for name in ("gain", "damping"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"PivotTrackingParams.{name} must be finite and >= 0, got "
                                  f"{value!r}")
         check_positive("PivotTrackingParams", max_force=self.max_force, period=self.period)
+        unused = [] if self.enabled else changed_fields(self, PivotTrackingParams())
+        if unused:
+            raise ValueError(f"PivotTrackingParams.{unused[0]}={getattr(self, unused[0])!r} is "
+                             f"not used: the tracker is off (gain and damping 0)")
 
 
 class PivotTracker(LeafSystem):
