@@ -182,8 +182,8 @@ cube_pivot:
     # 5 N*m/rad: 1 deg of error asks the thumb for about 0.8 N; 2.5 and 10 track as well.
     tracking: {gain: 5.0, damping: 0.5, max_force: 1.0}
   # Judged by the angle's tracking (DESIGN.md); the pivot's slip is reported.
-  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 10.0, lift_height: 0.0,
-            max_rotation: null, max_displacement: 1.0, max_angle_rms: 2.0, max_pivot_slip: null}
+  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 10.0, max_angle_rms: 2.0,
+            max_pivot_slip: null}
   object_params: {mass: 0.15, com: [0, 0, 0], finger_friction: 0.8, extrinsic_friction: 0.6}
   estimator: {method: extrinsic_qp}
   # The table's four contacts carry at least 0.3 N each (1.2 N of the 1.47 N weight): left
@@ -233,8 +233,8 @@ screwdriver_pivot:
     times: [2.0, 7.0]
     arm_fraction: 1.0
     extrinsic_points: [[0.0, 0.0, -0.004]]
-  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 9.0, lift_height: 0.0,
-            max_rotation: null, max_displacement: 1.0, max_angle_rms: 7.0, max_pivot_slip: 0.01}
+  metrics: {convergence_time: 2.0, hold_start: 2.0, lift_end: 9.0, max_angle_rms: 7.0,
+            max_pivot_slip: 0.01}
   object_params: {mass: 0.3, com: [0.1674, 0, 0], finger_friction: 0.6, extrinsic_friction: 0.6}
   estimator: {method: extrinsic_qp}
   # The paper's 1 sigma ellipsoid. A 90% one (--set planner.confidence=0.9) held 10 of 10

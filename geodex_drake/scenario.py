@@ -191,6 +191,11 @@ class HandGains:
     d: float | None = None
 
 
+# The metrics fields that judge a grasp's success, and a pivot's (MetricsSpec).
+GRASP_CRITERIA = ("max_rotation", "max_displacement", "lift_height", "min_lift_fraction")
+PIVOT_CRITERIA = ("max_angle_rms", "max_pivot_slip")
+
+
 @dc.dataclass
 class MetricsSpec:
     """convergence_time [s]: force errors are averaged from then on. hold_start,
@@ -201,7 +206,8 @@ class MetricsSpec:
     min_lift_fraction of it) for a grasp to succeed (0: no lift).
     Pivots: the angle's RMS error from convergence_time on must stay under
     max_angle_rms [deg], and the pivot point within max_pivot_slip [m] of its start
-    (None: not judged)."""
+    (None: not judged). A grasp is judged by the grasp criteria, a pivot by the pivot's
+    alone (GRASP_CRITERIA, PIVOT_CRITERIA): setting the other kind's is an error."""
 
     convergence_time: float = 2.0
     hold_start: float = 1.0
@@ -301,6 +307,14 @@ class Scenario:
                                  f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
                                  f"unset")
         self.metrics.check()
+        kind, unused = ("pivot", GRASP_CRITERIA) if self.pivot is not None \
+            else ("grasp", PIVOT_CRITERIA)
+        unused = [name for name in changed_fields(self.metrics, MetricsSpec()) if name in unused]
+        if unused:
+            raise ValueError(f"metrics.{unused[0]}={getattr(self.metrics, unused[0])!r} is not "
+                             f"used: it judges {'grasps' if kind == 'pivot' else 'pivots'}, and "
+                             f"this scenario is a {kind} (judged by metrics."
+                             f"{', '.join(PIVOT_CRITERIA if kind == 'pivot' else GRASP_CRITERIA)})")
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")

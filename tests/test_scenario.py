@@ -61,10 +61,26 @@ def test_contact_uncertainty_is_set_with_nested_assignments():
      r"ForcePlannerParams.contact_uncertainty.normal must be a finite number >= 0, got -0.1"),
     ("wrench_grasp", "{planner: {contact_uncertainty: {spread: 0.1}}}",
      r"cannot set planner.contact_uncertainty.spread"),
+    ("wrench_grasp", "{metrics: {max_angle_rms: 1.0}}",
+     r"metrics.max_angle_rms=1.0 is not used: it judges pivots, and this scenario is a grasp"),
+    ("cube_pivot", "{metrics: {max_rotation: null}}",
+     r"metrics.max_rotation=None is not used: it judges grasps, and this scenario is a pivot "
+     r"\(judged by metrics.max_angle_rms, max_pivot_slip\)"),
+    ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}", r"metrics.lift_height=0.0 is not used"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):
         LoadScenario(scenario_name=name, overrides=overrides)
+
+
+def test_each_kind_sets_its_own_success_criteria():
+    """A grasp may set the grasp criteria and a pivot the pivot's (the negative control of
+    the errors above: the same fields are accepted on the kind they judge)."""
+    assert LoadScenario(scenario_name="wrench_grasp",
+                        overrides="{metrics: {max_rotation: 2.0, lift_height: 0.0}}").metrics \
+        .max_rotation == 2.0
+    assert LoadScenario(scenario_name="cube_pivot",
+                        overrides="{metrics: {max_angle_rms: 1.0}}").metrics.max_angle_rms == 1.0
 
 
 def test_check_changes_nothing():
