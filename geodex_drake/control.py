@@ -134,7 +134,8 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         return system
 
     estimator_system = add_estimator("force_estimator", estimator)
-    raw_system = add_estimator("raw_forces", dc.replace(estimator, method="raw"))
+    raw_system = add_estimator("raw_forces", ForceEstimatorParams(
+        method="raw", period=estimator.period, fingers=estimator.fingers))
     planner_system = builder.AddNamedSystem("force_planner", ForcePlanner(
         params=planner, object_params=object_params, num_extrinsic=num_extrinsic,
         trajectory=planned_contacts))

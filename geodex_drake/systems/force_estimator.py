@@ -9,11 +9,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from geodex_drake.geometry import (METHODS, DegenerateContactsError, EstimatorCache,
                                    InfeasibleBoundsError)
 from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
-                                         check_positive, make_contact_set, scatter_forces,
-                                         touching_fingers)
+from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, changed_fields,
+                                         check_fingers, check_positive, make_contact_set,
+                                         scatter_forces, touching_fingers)
 
 ESTIMATOR_METHODS = METHODS + ("raw",)
+WEIGHTED_METHODS = ("extrinsic_qp", "saturation_aware")  # the methods extrinsic_weight weighs
 PRIORS = ("plan", "none")
 
 
@@ -27,7 +28,8 @@ class ForceEstimatorParams:
     prior: what fills in the parts no reading measures (geometry.estimation): "plan",
     the prior_forces_W input (the planned forces; the station connects them), or
     "none", zero (the paper's eq. 5, biased away from the plan: README "The closed
-    loop"). period [s]: the update period. fingers: the fingers of the grasp."""
+    loop"). period [s]: the update period. fingers: the fingers of the grasp.
+    extrinsic_weight or prior changed for a method that does not use it is an error."""
 
     method: str = "projection"
     extrinsic_weight: float = 1.0
@@ -132,6 +134,13 @@ class ForceEstimator(ContactInputs, LeafSystem):
                              f"{params.prior!r}")
         check_positive("ForceEstimatorParams", period=params.period,
                        extrinsic_weight=params.extrinsic_weight)
+        used = {"extrinsic_weight": params.method in WEIGHTED_METHODS,
+                "prior": params.method != "raw"}
+        unused = [name for name in changed_fields(params, ForceEstimatorParams())
+                  if not used.get(name, True)]
+        if unused:
+            raise ValueError(f"ForceEstimatorParams.{unused[0]}={getattr(params, unused[0])!r} is "
+                             f"not used by method {params.method!r}")
         object_params.check()
         if int(num_extrinsic) != num_extrinsic or num_extrinsic < 0:
             raise ValueError(f"num_extrinsic must be an integer >= 0, got {num_extrinsic!r}")
