@@ -67,6 +67,8 @@ def test_contact_uncertainty_is_set_with_nested_assignments():
      r"metrics.max_rotation=None is not used: it judges grasps, and this scenario is a pivot "
      r"\(judged by metrics.max_angle_rms, max_pivot_slip\)"),
     ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}", r"metrics.lift_height=0.0 is not used"),
+    ("cube_pivot", "{planner: {replan_distance: 0.01}}",
+     r"planner: ForcePlannerParams.replan_distance=0.01 is not used with a trajectory"),
     ("wrench_grasp", "{estimator: {extrinsic_weight: 2.0}}",
      r"estimator: ForceEstimatorParams.extrinsic_weight=2.0 is not used by method 'projection'"),
     ("wrench_grasp", "{estimator: {method: raw, prior: none}}",
@@ -85,6 +87,8 @@ def test_each_kind_sets_its_own_success_criteria():
         .max_rotation == 2.0
     assert LoadScenario(scenario_name="cube_pivot",
                         overrides="{metrics: {max_angle_rms: 1.0}}").metrics.max_angle_rms == 1.0
+    assert LoadScenario(scenario_name="wrench_grasp",  # replanned from the sensed contacts
+                        overrides="{planner: {replan_angle: 0.1}}").planner.replan_angle == 0.1
     assert LoadScenario(scenario_name="cube_pivot",  # extrinsic_qp: the weight is used
                         overrides="{estimator: {extrinsic_weight: 2.0}}").estimator \
         .extrinsic_weight == 2.0

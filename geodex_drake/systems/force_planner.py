@@ -12,8 +12,9 @@ from geodex_drake.geometry.checks import MAX_FORCE_N, real
 from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
-                                         check_positive, make_contact_set, scatter_forces)
+from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, changed_fields,
+                                         check_fingers, check_positive, make_contact_set,
+                                         scatter_forces)
 
 SOLVERS = ("geometric", "socp")
 EDGES = 12  # the paper's friction pyramids
@@ -66,7 +67,8 @@ class ForcePlannerParams:
     None is the paper's 12. sigma [N]: the tactile reading's standard deviation the plan
     is robust to. period [s]: how often the planner checks its inputs; it replans only
     when the touching fingers change or a contact moved more than replan_distance [m] or
-    turned more than replan_angle [rad]. fingers: the fingers of the grasp.
+    turned more than replan_angle [rad] (not with a trajectory, which is planned once
+    along its own contacts). fingers: the fingers of the grasp.
     contact_uncertainty: the fingers' contact position and normal uncertainty the plan is
     robust to as well (`ContactUncertaintyParams`; 0: none), e.g.
     `--set planner.contact_uncertainty.normal=0.087`; the margin output is then the
@@ -124,6 +126,13 @@ class ForcePlannerParams:
             raise ValueError(f"ForcePlannerParams.contact_uncertainty must be a "
                              f"ContactUncertaintyParams, got {self.contact_uncertainty!r}")
         self.contact_uncertainty.check()
+        if trajectory:  # planned along the given contacts, not replanned from the sensed ones
+            unused = [name for name in changed_fields(self, ForcePlannerParams())
+                      if name in ("replan_distance", "replan_angle")]
+            if unused:
+                raise ValueError(f"ForcePlannerParams.{unused[0]}={getattr(self, unused[0])!r} is "
+                                 f"not used with a trajectory (pivoting): the plan follows the "
+                                 f"trajectory's contacts")
         if self.solver != "socp":
             return
         if self.contact_uncertainty.normal_bound > 0:
