@@ -26,7 +26,7 @@ from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.fingertip_contact import FingertipContact
 from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
-from geodex_drake.systems.common import FEEDBACK, ObjectParams, changed_fields
+from geodex_drake.systems.common import FEEDBACK, ObjectParams, refuse_unused
 from geodex_drake.systems.effort_check import EffortCheckParams
 from geodex_drake.systems.force_estimator import ForceEstimator, ForceEstimatorParams
 from geodex_drake.systems.force_planner import ForcePlannerParams
@@ -307,14 +307,11 @@ class Scenario:
                                  f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
                                  f"unset")
         self.metrics.check()
-        kind, unused = ("pivot", GRASP_CRITERIA) if self.pivot is not None \
-            else ("grasp", PIVOT_CRITERIA)
-        unused = [name for name in changed_fields(self.metrics, MetricsSpec()) if name in unused]
-        if unused:
-            raise ValueError(f"metrics.{unused[0]}={getattr(self.metrics, unused[0])!r} is not "
-                             f"used: it judges {'grasps' if kind == 'pivot' else 'pivots'}, and "
-                             f"this scenario is a {kind} (judged by metrics."
-                             f"{', '.join(PIVOT_CRITERIA if kind == 'pivot' else GRASP_CRITERIA)})")
+        kind, other, judged, unused = ("pivot", "grasps", PIVOT_CRITERIA, GRASP_CRITERIA) \
+            if self.pivot is not None else ("grasp", "pivots", GRASP_CRITERIA, PIVOT_CRITERIA)
+        refuse_unused("metrics.", self.metrics, MetricsSpec(),
+                      f"it judges {other}, and this scenario is a {kind} (judged by "
+                      f"metrics.{', '.join(judged)})", names=unused)
         for name, gain in (("p", self.hand_gains.p), ("d", self.hand_gains.d)):
             if gain is not None and not gain >= 0:
                 raise ValueError(f"hand_gains.{name} must be >= 0, got {gain!r}")
@@ -329,12 +326,9 @@ class Scenario:
                                  f"grasp.fingers={list(self.grasp.fingers)!r}; leave "
                                  f"{key}.fingers unset: the station uses the grasp's fingers")
         if not self.effort_check.enabled:
-            unused = changed_fields(self.effort_check,
-                                    EffortCheckParams(fingers=self.effort_check.fingers))
-            if unused:
-                raise ValueError(f"effort_check.{unused[0]}="
-                                 f"{getattr(self.effort_check, unused[0])!r} is not used: "
-                                 f"effort_check.enabled is false")
+            refuse_unused("effort_check.", self.effort_check,
+                          EffortCheckParams(fingers=self.effort_check.fingers),
+                          "effort_check.enabled is false")
         for key, check in self._system_checks():
             try:
                 check()

@@ -68,11 +68,13 @@ def test_contact_uncertainty_is_set_with_nested_assignments():
      r"\(judged by metrics.max_angle_rms, max_pivot_slip\)"),
     ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}", r"metrics.lift_height=0.0 is not used"),
     ("cube_pivot", "{planner: {replan_distance: 0.01}}",
-     r"planner: ForcePlannerParams.replan_distance=0.01 is not used with a trajectory"),
+     r"planner: ForcePlannerParams.replan_distance=0.01 is not used: a trajectory \(pivoting\)"
+     r" is planned along its own contacts"),
     ("wrench_grasp", "{estimator: {extrinsic_weight: 2.0}}",
-     r"estimator: ForceEstimatorParams.extrinsic_weight=2.0 is not used by method 'projection'"),
+     r"estimator: ForceEstimatorParams.extrinsic_weight=2.0 is not used: method 'projection' "
+     r"does not use it"),
     ("wrench_grasp", "{estimator: {method: raw, prior: none}}",
-     r"ForceEstimatorParams.prior='none' is not used by method 'raw'"),
+     r"ForceEstimatorParams.prior='none' is not used: method 'raw' does not use it"),
 ])
 def test_bad_scenarios_name_what_is_wrong(name, overrides, pattern):
     with pytest.raises(ValueError, match=pattern):

@@ -78,8 +78,9 @@ class ObjectParams:
 
 class HandJoints:
     """The hand's actuated joints in actuator order: the model instance, the joints'
-    joint_indices (JointIndex), q_indices and v_indices in the plant's state, and their position limits lower and
-    upper [rad]. hand_model_instance None: the plant's "allegro_hand"."""
+    joint_indices (JointIndex), q_indices and v_indices in the plant's state, and their
+    position limits lower and upper [rad]. hand_model_instance None: the plant's
+    "allegro_hand"."""
 
     def __init__(self, plant, hand_model_instance=None):
         self.instance = (hand_model_instance if hand_model_instance is not None
@@ -102,11 +103,14 @@ def check_positive(owner: str, **values) -> None:
             raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
 
 
-def changed_fields(params, reference) -> list[str]:
-    """The names of the dataclass `params`' fields whose values differ from `reference`'s
-    (the same class): e.g. what a user set on a system that is off, which would be ignored."""
-    return [field.name for field in dc.fields(params)
-            if getattr(params, field.name) != getattr(reference, field.name)]
+def refuse_unused(prefix: str, params, reference, reason: str, names=None) -> None:
+    """Raises ValueError "PREFIX NAME=VALUE is not used: REASON" for the first field of the
+    dataclass `params` (among `names`, or any) whose value differs from `reference`'s (the
+    same class, as it would be unset): a setting that would be silently ignored."""
+    for field in dc.fields(params):
+        value = getattr(params, field.name)
+        if (names is None or field.name in names) and value != getattr(reference, field.name):
+            raise ValueError(f"{prefix}{field.name}={value!r} is not used: {reason}")
 
 
 def touching_fingers(in_contact, fingers) -> np.ndarray:

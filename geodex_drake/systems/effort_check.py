@@ -17,10 +17,11 @@ class EffortCheckParams:
     estimators' `saturated` input and its in_contact to every system (default off: the
     sensor's flags alone). margin [N]: how far below the effort's normal force a reading
     must be to be doubted; 1.5 N is three times the planner's sigma (0.5 N), a reading
-    error the sensor model does not allow for. joint_limit_clearance [rad]: a joint this close to a limit is left out (the limit
-    carries part of its torque; Drake's limits act at the limit, and the wrench's thumb
-    rests 1.5 mrad from its first joint's upper limit while its last joint sits 10 mrad
-    from its lower one, free). min_singular_value [m]: the free joints' J^T must have
+    error the sensor model does not allow for. joint_limit_clearance [rad]: a joint this
+    close to a limit is left out (the limit carries part of its torque; Drake's limits
+    act at the limit, and the wrench's thumb rests 1.5 mrad from its first joint's upper
+    limit while its last joint sits 10 mrad from its lower one, free).
+    min_singular_value [m]: the free joints' J^T must have
     singular values of at least this for the effort to determine the force. period [s]:
     the update period. fingers: the fingers of the grasp."""
 

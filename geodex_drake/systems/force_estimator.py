@@ -9,8 +9,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from geodex_drake.geometry import (METHODS, DegenerateContactsError, EstimatorCache,
                                    InfeasibleBoundsError)
 from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, changed_fields,
-                                         check_fingers, check_positive, make_contact_set,
+from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
+                                         check_positive, make_contact_set, refuse_unused,
                                          scatter_forces, touching_fingers)
 
 ESTIMATOR_METHODS = METHODS + ("raw",)
@@ -134,13 +134,10 @@ class ForceEstimator(ContactInputs, LeafSystem):
                              f"{params.prior!r}")
         check_positive("ForceEstimatorParams", period=params.period,
                        extrinsic_weight=params.extrinsic_weight)
-        used = {"extrinsic_weight": params.method in WEIGHTED_METHODS,
-                "prior": params.method != "raw"}
-        unused = [name for name in changed_fields(params, ForceEstimatorParams())
-                  if not used.get(name, True)]
-        if unused:
-            raise ValueError(f"ForceEstimatorParams.{unused[0]}={getattr(params, unused[0])!r} is "
-                             f"not used by method {params.method!r}")
+        unused = [name for name, used in (("extrinsic_weight", params.method in WEIGHTED_METHODS),
+                                          ("prior", params.method != "raw")) if not used]
+        refuse_unused("ForceEstimatorParams.", params, ForceEstimatorParams(),
+                      f"method {params.method!r} does not use it", names=unused)
         object_params.check()
         if int(num_extrinsic) != num_extrinsic or num_extrinsic < 0:
             raise ValueError(f"num_extrinsic must be an integer >= 0, got {num_extrinsic!r}")

@@ -12,8 +12,8 @@ from geodex_drake.geometry.checks import MAX_FORCE_N, real
 from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
 from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, changed_fields,
-                                         check_fingers, check_positive, make_contact_set,
+from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
+                                         check_positive, make_contact_set, refuse_unused,
                                          scatter_forces)
 
 SOLVERS = ("geometric", "socp")
@@ -126,13 +126,11 @@ class ForcePlannerParams:
             raise ValueError(f"ForcePlannerParams.contact_uncertainty must be a "
                              f"ContactUncertaintyParams, got {self.contact_uncertainty!r}")
         self.contact_uncertainty.check()
-        if trajectory:  # planned along the given contacts, not replanned from the sensed ones
-            unused = [name for name in changed_fields(self, ForcePlannerParams())
-                      if name in ("replan_distance", "replan_angle")]
-            if unused:
-                raise ValueError(f"ForcePlannerParams.{unused[0]}={getattr(self, unused[0])!r} is "
-                                 f"not used with a trajectory (pivoting): the plan follows the "
-                                 f"trajectory's contacts")
+        if trajectory:
+            refuse_unused("ForcePlannerParams.", self, ForcePlannerParams(),
+                          "a trajectory (pivoting) is planned along its own contacts, never "
+                          "replanned from the sensed ones",
+                          names=("replan_distance", "replan_angle"))
         if self.solver != "socp":
             return
         if self.contact_uncertainty.normal_bound > 0:

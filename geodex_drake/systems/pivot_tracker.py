@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.models.taxels import FINGERS
 from geodex_drake.pivot import ObjectAngle, ReferenceAngle, TurningForces
-from geodex_drake.systems.common import changed_fields, check_positive, touching_fingers
+from geodex_drake.systems.common import check_positive, refuse_unused, touching_fingers
 
 
 @dc.dataclass
@@ -41,10 +41,9 @@ class PivotTrackingParams:
                 raise ValueError(f"PivotTrackingParams.{name} must be finite and >= 0, got "
                                  f"{value!r}")
         check_positive("PivotTrackingParams", max_force=self.max_force, period=self.period)
-        unused = [] if self.enabled else changed_fields(self, PivotTrackingParams())
-        if unused:
-            raise ValueError(f"PivotTrackingParams.{unused[0]}={getattr(self, unused[0])!r} is "
-                             f"not used: the tracker is off (gain and damping 0)")
+        if not self.enabled:
+            refuse_unused("PivotTrackingParams.", self, PivotTrackingParams(),
+                          "the tracker is off (gain and damping 0)")
 
 
 class PivotTracker(LeafSystem):
