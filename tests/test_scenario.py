@@ -66,7 +66,8 @@ def test_contact_uncertainty_is_set_with_nested_assignments():
     ("cube_pivot", "{metrics: {max_rotation: null}}",
      r"metrics.max_rotation=None is not used: it judges grasps, and this scenario is a pivot "
      r"\(judged by metrics.max_angle_rms, max_pivot_slip\)"),
-    ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}", r"metrics.lift_height=0.0 is not used"),
+    ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}",
+     r"metrics.lift_height=0.0 is not used: .*; leave it unset \(0.05\)"),
     ("cube_pivot", "{planner: {replan_distance: 0.01}}",
      r"planner: ForcePlannerParams.replan_distance=0.01 is not used: a trajectory \(pivoting\)"
      r" is planned along its own contacts"),

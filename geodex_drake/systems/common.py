@@ -104,13 +104,15 @@ def check_positive(owner: str, **values) -> None:
 
 
 def refuse_unused(prefix: str, params, reference, reason: str, names=None) -> None:
-    """Raises ValueError "PREFIX NAME=VALUE is not used: REASON" for the first field of the
-    dataclass `params` (among `names`, or any) whose value differs from `reference`'s (the
-    same class, as it would be unset): a setting that would be silently ignored."""
+    """Raises ValueError "PREFIX NAME=VALUE is not used: REASON; leave it unset (DEFAULT)"
+    for the first field of the dataclass `params` (among `names`, or any) whose value
+    differs from `reference`'s (the same class, as it would be unset): a setting that
+    would be silently ignored."""
     for field in dc.fields(params):
-        value = getattr(params, field.name)
-        if (names is None or field.name in names) and value != getattr(reference, field.name):
-            raise ValueError(f"{prefix}{field.name}={value!r} is not used: {reason}")
+        value, default = getattr(params, field.name), getattr(reference, field.name)
+        if (names is None or field.name in names) and value != default:
+            raise ValueError(f"{prefix}{field.name}={value!r} is not used: {reason}; leave it "
+                             f"unset ({default!r})")
 
 
 def touching_fingers(in_contact, fingers) -> np.ndarray:
