@@ -150,7 +150,7 @@ def test_missing_file_raises_naming_it(tmp_path):
      "malformed"),
     (r"patch_area: [0-9.e+-]+", "patch_area: -1.0", "patch_areas"),
     (r"num_taxels: 42", "num_taxels: 41", "num_taxels is 41"),
-    (r"\{thumb: thumb_tip, index: index_tip", "{index: index_tip, thumb: thumb_tip",
+    (r"\{thumb: thumb_tip, index: index_tip", "{thumb: index_tip, index: index_tip",
      "fingertip_frames"),
 ])
 def test_bad_file_raises_naming_it(tmp_path, pattern, replacement, message):

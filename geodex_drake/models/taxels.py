@@ -33,17 +33,21 @@ FINGERS = ("thumb", "index", "middle", "ring")
 FINGERTIP_FRAMES = {finger: f"{finger}_tip" for finger in FINGERS}
 
 
-def check_fingers(fingers, *, name: str = "fingers") -> tuple[str, ...]:
-    """``fingers``, one or more distinct names from FINGERS, as a tuple in FINGERS order;
-    else a ValueError naming the argument (``name``) and its value."""
+def check_fingers(fingers, *, name: str = "fingers", known=FINGERS) -> tuple[str, ...]:
+    """``fingers``, one or more distinct names from ``known`` (the hand's fingers, default
+    the Allegro's FINGERS), as a tuple in ``known``'s order; else a ValueError naming the
+    argument (``name``) and its value."""
+    known = tuple(known)
     try:
         given = () if isinstance(fingers, str) else tuple(fingers)
     except TypeError:  # not iterable
         given = ()
-    if (not given or any(not isinstance(f, str) or f not in FINGERS for f in given)
+    if (not given or any(not isinstance(f, str) or f not in known for f in given)
             or len(set(given)) != len(given)):
-        raise ValueError(f"{name} must be distinct names from {FINGERS}, got {fingers!r}")
-    return tuple(f for f in FINGERS if f in given)
+        raise ValueError(f"{name} must be distinct names from {known}, got {fingers!r}")
+    return tuple(f for f in known if f in given)
+
+
 TAXEL_FILE = "allegro/tactile_fingertip_taxels.yaml"
 
 TIP_RADIUS = 0.012  # [m] the standard Allegro V4 tip-sphere radius
@@ -66,7 +70,9 @@ class TaxelLayout:
     patch_areas: (N,) [m^2], the taxels' Voronoi cells on the sensing surface.
     regions: "tip", "body" or "side" for each taxel.
     radius, body_length: the sensing capsule [m] (see the module docstring).
-    fingertip_frames: finger -> body/frame name, in finger order thumb, index, middle, ring.
+    fingertip_frames: finger -> body/frame name of the hand's sensed fingertips, in port
+        order (the packaged layout: thumb, index, middle, ring); every fingertip carries
+        the same skin.
     source: the file it was loaded from, if any.
     """
 
@@ -108,12 +114,25 @@ class TaxelLayout:
     def num_taxels(self) -> int:
         return len(self.positions)
 
+    @property
+    def fingers(self) -> tuple[str, ...]:
+        """The hand's sensed fingers, in port order (fingertip_frames' keys)."""
+        return tuple(self.fingertip_frames)
+
+    def with_fingertips(self, fingertip_frames) -> "TaxelLayout":
+        """This skin on another hand's fingertips: finger -> body/frame name, in port
+        order (e.g. the Allegro's without the ring finger, or a five-fingered hand's)."""
+        layout = dc.replace(self, fingertip_frames=dict(fingertip_frames))
+        layout.check()
+        return layout
+
     def frame_name(self, finger: str) -> str:
         """The fingertip body (and frame) name of ``finger``, e.g. "index" -> "index_tip"."""
         try:
             return self.fingertip_frames[finger]
         except (KeyError, TypeError):
-            raise ValueError(f"unknown finger {finger!r}; known: {', '.join(FINGERS)}") from None
+            raise ValueError(f"unknown finger {finger!r}; known: "
+                             f"{', '.join(self.fingers)}") from None
 
     def nearest_taxel(self, p_FQ) -> np.ndarray:
         """Index of the taxel whose patch holds each point Q, p_FQ (..., 3) [m] in F."""
@@ -134,9 +153,13 @@ class TaxelLayout:
             raise ValueError(f"{where}: patch_areas must be {n} positive numbers")
         if len(self.regions) != n or not set(self.regions) <= {"tip", "body", "side"}:
             raise ValueError(f"{where}: regions must be {n} of 'tip', 'body', 'side'")
-        if list(self.fingertip_frames) != list(FINGERS):
-            raise ValueError(f"{where}: fingertip_frames must list {FINGERS} in that order, "
-                             f"got {list(self.fingertip_frames)}")
+        frames = self.fingertip_frames
+        if (not isinstance(frames, dict) or not frames
+                or not all(isinstance(k, str) and k and isinstance(v, str) and v
+                           for k, v in frames.items())
+                or len(set(frames.values())) != len(frames)):
+            raise ValueError(f"{where}: fingertip_frames must map one or more finger names to "
+                             f"distinct body names, got {frames!r}")
         bad = np.flatnonzero(np.abs(np.linalg.norm(self.normals, axis=1) - 1) > _TOLERANCE)
         if bad.size:
             raise ValueError(f"{where}: normals of taxels {bad.tolist()} are not unit vectors")

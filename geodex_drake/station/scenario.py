@@ -25,7 +25,8 @@ from geodex_drake.geometry.checks import choice, real, vector
 from geodex_drake.geometry.pivot import PivotReference
 from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.fingertip_contact import FingertipContact
-from geodex_drake.models.taxels import check_fingers
+from geodex_drake.models.robot import ARM, FLANGE, HAND, HAND_ROOT
+from geodex_drake.models.taxels import TaxelLayout, check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams, refuse_unused
 from geodex_drake.systems.effort_check import EffortCheckParams
@@ -189,6 +190,31 @@ class HandGains:
             _check_number(f"hand_gains.{name}", getattr(self, name), none=True)
 
 
+@dc.dataclass
+class RobotSpec:
+    """The robot's names in the plant the directives build, and its tactile skin.
+
+    arm: the arm's model instance, whose joints follow the arm's motion (None: no arm;
+    the hand is welded in place, as in allegro_fixed_table, and nothing moves its base).
+    flange: the arm's frame the hand is mounted on. hand: the hand's model instance.
+    hand_root: the hand's base frame, +z toward the fingers. taxel_layout: a taxel
+    layout file (models/taxels.py's format; None: the packaged Allegro fingertip's).
+    fingertips: finger -> fingertip body name of the hand's sensed fingertips, in port
+    order (None: the layout's); every system's ports are sized by these fingers."""
+
+    arm: str | None = ARM
+    flange: str = FLANGE
+    hand: str = HAND
+    hand_root: str = HAND_ROOT
+    taxel_layout: str | None = None
+    fingertips: dict[str, str] | None = None
+
+    def layout(self) -> TaxelLayout:
+        """The skin's taxel layout on this hand's fingertips."""
+        layout = TaxelLayout.load(self.taxel_layout)
+        return layout if self.fingertips is None else layout.with_fingertips(self.fingertips)
+
+
 # The metrics fields that judge a grasp's success, and a pivot's (MetricsSpec).
 GRASP_CRITERIA = ("max_rotation", "max_displacement", "lift_height", "min_lift_fraction")
 PIVOT_CRITERIA = ("max_angle_rms", "max_pivot_slip")
@@ -262,6 +288,7 @@ class Scenario:
     # The joint-effort check of the readings (EffortCheck); off by default.
     effort_check: EffortCheckParams = dc.field(default_factory=EffortCheckParams)
     hand_gains: HandGains = dc.field(default_factory=HandGains)
+    robot: RobotSpec = dc.field(default_factory=RobotSpec)
     pivot: PivotSpec | None = None
     # The recording's camera in W [m]; unset (null), visualization.ScenarioCamera derives it
     # from the grasp: it looks at the contacts from their side, away from the hand.
