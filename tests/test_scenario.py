@@ -283,3 +283,61 @@ def test_feedback_none_leaves_the_admittance_params_as_given():
         assert scenario.admittance == before
         assert controller.params == before and controller.params.closing_force == 0.7
         assert controller.params.feedforward and controller.force_feedback == (feedback != "none")
+
+
+SPEC_CLASSES = ("GraspSpec", "ArmMotion", "PivotSpec", "HandGains", "MetricsSpec", "RobotSpec")
+
+
+def spec_instances():
+    """(owner name, instance) of the Scenario and each of its spec classes, as loaded."""
+    scenario = LoadScenario(scenario_name="cube_pivot")
+    return [("Scenario", scenario), ("GraspSpec", scenario.grasp),
+            ("ArmMotion", scenario.arm_motion), ("PivotSpec", scenario.pivot),
+            ("HandGains", scenario.hand_gains), ("MetricsSpec", scenario.metrics),
+            ("RobotSpec", scenario.robot)]
+
+
+def test_a_misspelt_attribute_is_refused_naming_the_fields():
+    """scenario.sensr = "paper" used to add an attribute that nothing reads (the sensor
+    stayed "hardware", silently); now it raises AttributeError naming the attribute, the
+    closest field and the fields, on the Scenario and each of its spec classes."""
+    scenario = LoadScenario(scenario_name="wrench_grasp")
+    with pytest.raises(AttributeError, match=r"Scenario has no field 'sensr' \(did you mean "
+                                             r"'sensor'\?\); its fields: description, .*sensor"):
+        scenario.sensr = "paper"
+    assert scenario.sensor == "hardware" and not hasattr(scenario, "sensr")
+    for owner, instance in spec_instances():
+        first = dc.fields(instance)[0].name
+        with pytest.raises(AttributeError, match=rf"{owner} has no field '{first}x'.*"
+                                                 rf"its fields: {first}, "):
+            setattr(instance, f"{first}x", 1.0)
+    scenario.sensor = "paper"  # a field is set as before (the negative control)
+    assert scenario.sensor == "paper"
+
+
+def test_the_scenario_still_copies_replaces_pickles_and_loads():
+    """The refusal of unknown attributes leaves construction, dataclasses.replace,
+    copy.deepcopy, pickling (of the spec classes: a Scenario holds pydrake's ModelDirective
+    and MultibodyPlantConfig, which do not pickle) and yaml_load_typed working."""
+    import pickle
+
+    from pydrake.common.yaml import yaml_load_typed
+
+    from geodex_drake.station import scenario as module
+    for owner, instance in spec_instances():
+        copied = copy.deepcopy(instance)
+        assert type(copied) is getattr(module, owner) and copied is not instance
+        replaced = dc.replace(instance)
+        for field in dc.fields(instance):
+            if field.name not in ("directives", "plant_config"):  # pydrake: no __eq__
+                assert getattr(copied, field.name) == getattr(instance, field.name)
+                assert getattr(replaced, field.name) == getattr(instance, field.name)
+        if owner != "Scenario":
+            assert pickle.loads(pickle.dumps(instance)) == instance
+    grasp = yaml_load_typed(schema=module.GraspSpec, data="{fingers: [thumb, index]}")
+    assert grasp.fingers == ["thumb", "index"] and grasp.squeeze == 0.0005
+    scenario = yaml_load_typed(schema=Scenario, data="{sensor: paper, metrics: {lift_end: 5}}",
+                               defaults=Scenario())
+    assert (scenario.sensor, scenario.metrics.lift_end) == ("paper", 5.0)
+    with pytest.raises(RuntimeError, match=r"\['sensr'\] were unknown"):
+        yaml_load_typed(schema=Scenario, data="{sensr: paper}")

@@ -11,6 +11,7 @@ over the file's entry, e.g. from the command line's `--set planner.min_force=1.0
 
 import copy
 import dataclasses as dc
+import difflib
 import math
 from pathlib import Path
 
@@ -55,8 +56,31 @@ def _check_number(name, value, *, low=0.0, high=math.inf, above=False, none=Fals
         real(f"{name}{' (or null)' if none else ''}", value, low=low, high=high, open_low=above)
 
 
+class FieldsOnly:
+    """A dataclass mix-in that refuses to set an attribute that is not one of the class's
+    fields: a misspelt field (scenario.sensr = "paper") would otherwise become a new
+    attribute that nothing reads, and the setting would be silently lost.
+
+    It raises AttributeError, Python's error for an attribute that does not exist (as a
+    class with __slots__ does), naming the attribute, the closest field and the fields.
+    Construction, dataclasses.replace, copy.deepcopy, pickling and yaml_load_typed set
+    only fields, and keep working."""
+
+    __slots__ = ()
+
+    def __setattr__(self, name, value):
+        fields = self.__dataclass_fields__
+        if name not in fields:
+            known = [field for field in fields if not field.startswith("_")]
+            close = difflib.get_close_matches(name, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise AttributeError(f"{type(self).__name__} has no field {name!r}{hint}; its "
+                                 f"fields: {', '.join(known)}")
+        super().__setattr__(name, value)
+
+
 @dc.dataclass
-class GraspSpec:
+class GraspSpec(FieldsOnly):
     """Where the fingers touch the object at the start, in the object frame O.
 
     fingers: the fingers of the grasp, in FINGERS order. contact_points: p_OC [m], one
@@ -102,7 +126,7 @@ class GraspSpec:
 
 
 @dc.dataclass
-class ArmMotion:
+class ArmMotion(FieldsOnly):
     """The flange's motion from the grasp pose: translations [m] in W at `times` [s],
     linearly interpolated, orientation kept (e.g. lift 5 cm and put back)."""
 
@@ -123,7 +147,7 @@ class ArmMotion:
 
 
 @dc.dataclass
-class PivotSpec:
+class PivotSpec(FieldsOnly):
     """A pivot of the object about an axis through a point where it touches the table
     (paper IV-C: the cube about its edge, the screwdriver about its tip).
 
@@ -178,7 +202,7 @@ class PivotSpec:
 
 
 @dc.dataclass
-class HandGains:
+class HandGains(FieldsOnly):
     """The hand's joint PD gains, for every Allegro joint: p [N*m/rad], d [N*m*s/rad].
     None keeps the model's (models/allegro: p 3.0, d 0.1)."""
 
@@ -191,7 +215,7 @@ class HandGains:
 
 
 @dc.dataclass
-class RobotSpec:
+class RobotSpec(FieldsOnly):
     """The robot's names in the plant the directives build, and its tactile skin.
 
     arm: the arm's model instance, whose joints follow the arm's motion (None: no arm;
@@ -221,7 +245,7 @@ PIVOT_CRITERIA = ("max_angle_rms", "max_pivot_slip")
 
 
 @dc.dataclass
-class MetricsSpec:
+class MetricsSpec(FieldsOnly):
     """convergence_time [s]: force errors are averaged from then on. hold_start,
     lift_end [s]: the window in which the object must not turn relative to the hand by
     more than max_rotation [deg] (None: not judged, e.g. a sphere, which may roll about
@@ -258,7 +282,7 @@ class MetricsSpec:
 
 
 @dc.dataclass
-class Scenario:
+class Scenario(FieldsOnly):
     """One experiment (see the module docstring); fields are filled from YAML. The systems
     of the station drive and judge grasp.fingers."""
 
