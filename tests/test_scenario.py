@@ -200,9 +200,16 @@ def test_a_scenario_built_in_code_gets_its_preset_or_a_clear_error():
     paper.check()
     assert paper.tactile.finger_bias_range == [0.0, 0.5] and paper.tactile.enable_noise
     dc.replace(loaded, sensor="hardware").check()  # the defaults are hardware's
-    kept = sensor_preset_params("ideal", sensor_preset_params("paper"), keep=["enable_noise"])
+    kept = sensor_preset_params("ideal", sensor_preset_params("paper"),
+                                keep=["enable_noise", "finger_bias_range"])
     assert kept.enable_noise and not kept.enable_threshold
     assert kept.finger_bias_range == [0.0, 0.5]
+    # Every field a preset sets is decided by the preset named: "ideal" has no bias.
+    assert sensor_preset_params("ideal", sensor_preset_params("paper")).finger_bias_range \
+        == [0.0, 0.0]
+    with pytest.raises(ValueError, match=r"keep must name TactileSensorParams fields, got "
+                                         r"\['enable_nois'\]"):
+        sensor_preset_params("ideal", keep=["enable_nois"])
     with pytest.raises(ValueError, match="sensor must be one of .* got 'perfect'"):
         sensor_preset_params("perfect")
 
@@ -341,3 +348,58 @@ def test_the_scenario_still_copies_replaces_pickles_and_loads():
     assert (scenario.sensor, scenario.metrics.lift_end) == ("paper", 5.0)
     with pytest.raises(RuntimeError, match=r"\['sensr'\] were unknown"):
         yaml_load_typed(schema=Scenario, data="{sensr: paper}")
+
+
+@pytest.mark.parametrize("loaded, assigned, field, value, preset", [
+    ("ideal", "hardware", "enable_threshold", False, True),
+    ("saturating", "paper", "finger_saturation", {"thumb": 2.0}, {}),
+    ("paper", "hardware", "finger_bias_range", [0.0, 0.5], [0.0, 0.0]),
+])
+def test_a_sensor_assigned_after_loading_must_agree_with_the_tactile(loaded, assigned, field,
+                                                                     value, preset):
+    """scenario.sensor = X after LoadScenario used to leave the loaded preset's values in
+    tactile, and the run used one sensor under another's name. Now check() refuses it,
+    naming the field, its value, the preset's value and the fix, and rewrites nothing; the
+    fix gives what LoadScenario gives for that sensor (the negative control)."""
+    from geodex_drake.station.scenario import sensor_preset_params
+    scenario = LoadScenario(scenario_name="wrench_grasp", overrides={"sensor": loaded})
+    scenario.sensor = assigned
+    before = copy.deepcopy(scenario.tactile)
+    with pytest.raises(ValueError, match=re.escape(
+            f"tactile.{field}={value!r} disagrees with sensor={assigned!r}, whose preset gives "
+            f"{preset!r}: set tactile=sensor_preset_params({assigned!r}, tactile) to apply "
+            f"the preset")):
+        scenario.check()
+    assert scenario.tactile == before
+    scenario.tactile = sensor_preset_params(assigned, scenario.tactile)
+    scenario.check()
+    assert scenario.tactile == LoadScenario(scenario_name="wrench_grasp",
+                                            overrides={"sensor": assigned}).tactile
+
+
+def test_the_tactile_fields_a_scenario_sets_are_kept_and_not_held_to_its_preset():
+    """A tactile field set by an override (nested or dotted) stays over the preset, and
+    check() accepts it, also after dataclasses.replace and copy.deepcopy; a field set to
+    the default is not taken for a preset that was never applied. On assigning another
+    sensor, the fix that check() names keeps the explicit fields."""
+    from geodex_drake.station.scenario import sensor_preset_params
+    noisy = LoadScenario(scenario_name="wrench_grasp",
+                         overrides={"sensor": "ideal", "tactile.enable_noise": True})
+    assert noisy.tactile.enable_noise and not noisy.tactile.enable_threshold
+    for scenario in (dc.replace(noisy, duration=2.0), copy.deepcopy(noisy)):
+        scenario.check()
+        assert scenario.tactile.enable_noise
+    unbiased = LoadScenario(scenario_name="wrench_grasp", overrides={
+        "sensor": "paper", "tactile": {"finger_bias_range": [0.0, 0.0]}})
+    assert unbiased.tactile.finger_bias_range == [0.0, 0.0]
+    noisy.sensor = "paper"
+    with pytest.raises(ValueError, match=re.escape(
+            "sensor='paper' is not applied: tactile has the defaults of every field the preset "
+            "sets (finger_bias_range); load the scenario with LoadScenario, or set tactile="
+            "sensor_preset_params('paper', tactile, keep=['enable_noise'])")):
+        noisy.check()
+    noisy.tactile = sensor_preset_params("paper", noisy.tactile, keep=["enable_noise"])
+    noisy.check()
+    assert noisy.tactile.enable_noise and noisy.tactile.enable_threshold
+    with pytest.raises(ValueError, match=r"'_tactile_given' is not a scenario field"):
+        LoadScenario(scenario_name="wrench_grasp", overrides={"_tactile_given": ["sensor"]})

@@ -40,6 +40,10 @@ SCENARIO_FILE = "geodex.scenarios.yaml"
 # The tactile fields that only a hydroelastic fingertip contact reads (the pressure
 # field's integration): with point contact nothing reads them.
 HYDROELASTIC_TACTILE_FIELDS = ("scale_to_solver_force", "project_onto_taxel_normals")
+# The tactile fields that some sensor preset sets, in TactileSensorParams' order: a
+# scenario's `sensor` decides each of them (Scenario.check), unless the scenario sets it.
+SENSOR_PRESET_FIELDS = tuple(field.name for field in dc.fields(TactileSensorParams)
+                             if any(field.name in preset for preset in SENSOR_PRESETS.values()))
 SEED_LIMIT = 2 ** 32  # seeds are in [0, SEED_LIMIT): Drake's RandomGenerator takes 32 bits
 
 
@@ -303,7 +307,9 @@ class Scenario(FieldsOnly):
     metrics: MetricsSpec = dc.field(default_factory=MetricsSpec)
     object_params: ObjectParams = dc.field(default_factory=ObjectParams)
     # A named error level of the sensor (SENSOR_PRESETS): LoadScenario sets its fields
-    # over `tactile`, except those that the scenario's tactile section or an override sets.
+    # over `tactile`, except those that the scenario's tactile section or an override sets;
+    # check() refuses a tactile that disagrees with it (assigning `sensor` changes nothing
+    # else: apply a preset in code with sensor_preset_params).
     sensor: str = "hardware"
     tactile: TactileSensorParams = dc.field(default_factory=TactileSensorParams)
     estimator: ForceEstimatorParams = dc.field(default_factory=ForceEstimatorParams)
@@ -319,20 +325,19 @@ class Scenario(FieldsOnly):
     camera_position: list[float] | None = None
     camera_target: list[float] | None = None
     name: str = ""
+    # The tactile fields the scenario set itself (its file's tactile section and the
+    # overrides; LoadScenario fills it): the sensor preset is not applied over them, and
+    # check() does not hold them to it. A field (not a plain attribute) so that
+    # dataclasses.replace keeps it; compare=False: it changes no run, only what check()
+    # accepts. Not settable from YAML (LoadScenario refuses the key).
+    _tactile_given: list[str] = dc.field(default_factory=list, repr=False, compare=False)
 
     def check(self) -> None:
         """Raises ValueError naming a field whose value cannot run, or two fields that
         contradict each other: every field is checked, each system's parameters by the
         system's own check. Changes nothing."""
         choice("feedback", self.feedback, FEEDBACK)
-        choice("sensor", self.sensor, SENSOR_PRESETS)
-        preset, default = SENSOR_PRESETS[self.sensor], TactileSensorParams()
-        if any(value != getattr(default, key) for key, value in preset.items()) and all(
-                getattr(self.tactile, key) == getattr(default, key) for key in preset):
-            raise ValueError(f"sensor={self.sensor!r} is not applied: tactile has the defaults "
-                             f"of every field the preset sets ({', '.join(sorted(preset))}); "
-                             f"load the scenario with LoadScenario, or set tactile="
-                             f"sensor_preset_params({self.sensor!r}, tactile)")
+        self._check_sensor()
         _check_number("duration", self.duration, above=True)
         check_seed(self.random_seed)
         _check_number("plant_config.time_step", self.plant_config.time_step)
@@ -367,6 +372,35 @@ class Scenario(FieldsOnly):
                 check()
             except ValueError as error:
                 raise ValueError(f"{key}: {error}") from None
+
+    def _check_sensor(self) -> None:
+        """Raises ValueError unless `sensor` and `tactile` agree: every field that a preset
+        sets (SENSOR_PRESET_FIELDS) has the value this sensor's preset gives it over the
+        defaults (for "hardware": the defaults), except the fields the scenario set itself
+        (its tactile section and the overrides, which LoadScenario records). The label
+        would otherwise name one sensor while another runs (e.g. sensor = "hardware"
+        assigned after loading the "ideal" one). The check changes nothing: a value is
+        never rewritten to agree."""
+        choice("sensor", self.sensor, SENSOR_PRESETS)
+        given = set(self._tactile_given)
+        expected, default = sensor_preset_params(self.sensor), TactileSensorParams()
+        fix = (f"tactile=sensor_preset_params({self.sensor!r}, tactile"
+               f"{f', keep={sorted(given)!r}' if given else ''})")
+        applied = [key for key in SENSOR_PRESETS[self.sensor]
+                   if key not in given and getattr(expected, key) != getattr(default, key)]
+        if applied and all(getattr(self.tactile, key) == getattr(default, key)
+                           for key in applied):
+            raise ValueError(f"sensor={self.sensor!r} is not applied: tactile has the defaults "
+                             f"of every field the preset sets ({', '.join(sorted(applied))}); "
+                             f"load the scenario with LoadScenario, or set {fix}")
+        for key in SENSOR_PRESET_FIELDS:
+            value, preset = getattr(self.tactile, key), getattr(expected, key)
+            if key not in given and value != preset:
+                raise ValueError(f"tactile.{key}={value!r} disagrees with sensor="
+                                 f"{self.sensor!r}, whose preset gives {preset!r}: set {fix} "
+                                 f"to apply the preset, or give tactile.{key} in the "
+                                 f"scenario's tactile section or an override (LoadScenario) "
+                                 f"to keep {value!r}")
 
     def _system_checks(self):
         """(scenario field, its parameters' check) per system."""
@@ -445,12 +479,16 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
             overrides = _load_yaml(overrides) or {}
         except yaml.YAMLError as error:
             raise ValueError(f"overrides are not YAML: {error}") from None
+    assignments = list(_flatten(overrides))
+    for key in [*entries[scenario_name], *(key for key, _ in assignments)]:
+        if key.startswith("_"):  # Scenario's private fields (LoadScenario's to fill)
+            raise ValueError(f"scenario {scenario_name!r}: {key!r} is not a scenario field")
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path),
                                    child_name=scenario_name, defaults=Scenario())
     except (RuntimeError, ValueError) as error:
         raise ValueError(f"{path}: scenario {scenario_name!r}: {error}") from None
-    for key, value in _flatten(overrides):  # one by one, so that an error names its key
+    for key, value in assignments:  # one by one, so that an error names its key
         try:
             scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(_nest(key, value)),
                                        defaults=scenario)
@@ -462,10 +500,13 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
         choice("sensor", scenario.sensor, SENSOR_PRESETS)
     except ValueError as error:
         raise ValueError(f"scenario {scenario_name!r}: {error}") from None
-    # The preset, below what the scenario's tactile section and the overrides set.
+    # The preset, below what the scenario's tactile section and the overrides set (an
+    # override's key may be nested or dotted: tactile.finger_saturation.index).
     given = set(entries[scenario_name].get("tactile") or {})
-    given |= set(overrides.get("tactile") or {})
+    given |= {key.split(".")[1] for key, _ in assignments
+              if key.startswith("tactile.")}
     scenario.tactile = sensor_preset_params(scenario.sensor, scenario.tactile, keep=given)
+    scenario._tactile_given = sorted(given)
     try:
         scenario.check()
     except ValueError as error:
@@ -475,14 +516,24 @@ def LoadScenario(*, scenario_name: str, filename=None, overrides="{}") -> Scenar
 
 def sensor_preset_params(sensor: str, tactile: TactileSensorParams | None = None, *,
                        keep=()) -> TactileSensorParams:
-    """`tactile` (default: TactileSensorParams()) with the fields of the sensor preset
-    `sensor` (SENSOR_PRESETS) set over it, except those named in `keep`: for a Scenario
-    built in code, Scenario(sensor="paper", tactile=sensor_preset_params("paper")).
-    LoadScenario does this, keeping what the scenario's tactile section and the overrides
-    set. Raises ValueError for an unknown preset."""
+    """`tactile` (default: TactileSensorParams()) with every field that a preset decides
+    (SENSOR_PRESET_FIELDS) set to the value of the sensor preset `sensor` (SENSOR_PRESETS;
+    a field it does not name: the default, so "hardware" gives the defaults), except the
+    fields named in `keep`: for a Scenario built in code,
+    Scenario(sensor="paper", tactile=sensor_preset_params("paper")). LoadScenario does
+    this, keeping what the scenario's tactile section and the overrides set. Raises
+    ValueError for an unknown preset or a `keep` name that is not a tactile field."""
     choice("sensor", sensor, SENSOR_PRESETS)
+    names = {field.name for field in dc.fields(TactileSensorParams)}
+    keep = set([keep] if isinstance(keep, str) else keep)
+    if not keep <= names:
+        raise ValueError(f"keep must name TactileSensorParams fields, got "
+                         f"{sorted(keep - names)!r}")
+    default = TactileSensorParams()
+    values = {**{key: getattr(default, key) for key in SENSOR_PRESET_FIELDS},
+              **SENSOR_PRESETS[sensor]}
     preset = {key: copy.deepcopy(value)  # the presets' lists and mappings stay unshared
-              for key, value in SENSOR_PRESETS[sensor].items() if key not in set(keep)}
+              for key, value in values.items() if key not in keep}
     return dc.replace(tactile if tactile is not None else TactileSensorParams(), **preset)
 
 
