@@ -12,41 +12,44 @@ from geodex_drake.experiments import trials
 from geodex_drake.experiments.metrics import grasp_metrics
 from geodex_drake.experiments.result import ExperimentResult, Phase, scenario_phases
 from geodex_drake.experiments.summary import NOT_JUDGED, format_summary, metric_rows, metric_text
-from geodex_drake.models.taxels import FINGERS
 from geodex_drake.experiments.report import table_iii_rows
 from geodex_drake.station.scenario import LoadScenario
 
 # The force error's window is [1, 2] s; the object stays put in the hand.
 SCENARIO = LoadScenario(scenario_name="wrench_grasp", overrides={"metrics": {
     "convergence_time": 1.0, "hold_start": 0.5, "lift_end": 2.0, "lift_height": 0.0}})
-GRASP = [FINGERS.index(f) for f in SCENARIO.grasp.fingers]  # thumb, index, middle
+HAND = SCENARIO.robot.layout().fingers  # the hand's fingers: thumb, index, middle, ring
+GRASP = [HAND.index(f) for f in SCENARIO.grasp.fingers]  # thumb, index, middle
 TIMES = np.round(np.arange(0.0, 3.0 + 1e-9, 0.01), 10)
 
 
-def result(*, touching, sensed=None):
+def result(*, touching, sensed=None, non_fingertip=None):
     """Every finger of the grasp is asked for 2 N along y, the estimate (fed back) reads
     1.5 N and the truth is 2.25 N where it touches (touching: (K, 4) bool); where a finger
     does not touch, all three are 0, as the planner's and the estimator's outputs are.
-    sensed: where the fingertips read a force (in_contact; default: where they touch)."""
+    sensed: where the fingertips read a force (in_contact; default: where they touch).
+    non_fingertip: (K,) the robot's contact force outside the grasp's fingertips [N]
+    (default: none)."""
     k = len(TIMES)
     sensed = touching if sensed is None else sensed
     forces = {}
     for name, value, where in (("desired", 2.0, sensed), ("estimated", 1.5, sensed),
                                ("true", 2.25, touching)):
-        f = np.zeros((k, len(FINGERS), 3))
+        f = np.zeros((k, len(HAND), 3))
         f[:, GRASP, 1] = value
         f[~where] = 0.0
         forces[name] = f
     return ExperimentResult(
         scenario=SCENARIO.name, feedback="estimated", seed=0, fingers=SCENARIO.grasp.fingers,
-        times=TIMES, raw=forces["estimated"].copy(), object_position=np.zeros((k, 3)),
+        hand_fingers=HAND, times=TIMES,
+        non_fingertip_contact=np.zeros(k) if non_fingertip is None else non_fingertip, raw=forces["estimated"].copy(), object_position=np.zeros((k, 3)),
         object_rotation=np.tile(np.eye(3), (k, 1, 1)), hand_position=np.zeros((k, 3)),
         hand_rotation=np.tile(np.eye(3), (k, 1, 1)), planner_status=np.zeros(k),
         estimator_status=np.zeros(k), in_contact=sensed, **forces)
 
 
 def contact(*, until=np.inf, fingers=GRASP):
-    touching = np.zeros((len(TIMES), len(FINGERS)), dtype=bool)
+    touching = np.zeros((len(TIMES), len(HAND)), dtype=bool)
     touching[np.ix_(TIMES < until, fingers)] = True
     return touching
 
@@ -139,3 +142,35 @@ def test_the_phases_of_a_lift_and_of_a_pivot():
         "times": [1.0, 2.0, 2.5], "offsets": [[0, 0, 0], [0.03, 0, 0.01], [0.03, 0, 0.01]]}})
     assert scenario_phases(sideways) == [Phase("grasp", 0.0, 1.0), Phase("move", 1.0, 2.0),
                                         Phase("hold lifted", 2.0, 8.0)]
+
+
+def test_a_contact_outside_the_grasps_fingertips_in_the_window_is_no_success():
+    # The window is hold_start 0.5 s to lift_end 2 s; the limit
+    # metrics.max_non_fingertip_contact 0.05 N.
+    def trace(*pieces):
+        force = np.zeros(len(TIMES))
+        for start, end, value in pieces:
+            force[(TIMES >= start) & (TIMES < end)] = value
+        return force
+
+    pressed = result(touching=contact(), non_fingertip=trace((1.0, 1.2, 0.2)))
+    pressed.metrics = grasp_metrics(pressed, SCENARIO)
+    assert pressed.metrics["non_fingertip_contact_N"] == pytest.approx(0.2)
+    assert pressed.metrics["success"] is False and pressed.metrics["judged"] is True
+    # Nothing else tells it from a success: the same run without the contact succeeds.
+    clean = grasp_metrics(result(touching=contact()), SCENARIO)
+    assert clean["success"] is True and clean["non_fingertip_contact_N"] == 0.0
+    assert {k: v for k, v in clean.items() if k not in ("success", "non_fingertip_contact_N")} \
+        == {k: v for k, v in pressed.metrics.items()
+            if k not in ("success", "non_fingertip_contact_N")}
+    # Outside the window (the fingers closing, before hold_start) it is not judged; at the
+    # limit it passes.
+    early = grasp_metrics(result(touching=contact(), non_fingertip=trace(
+        (0.1, 0.4, 3.0), (1.0, 1.2, 0.05))), SCENARIO)
+    assert early["non_fingertip_contact_N"] == pytest.approx(0.05) and early["success"]
+    # The summary and the JSON record show it.
+    (line,) = [line for line in format_summary([pressed]).splitlines()
+               if line.startswith("non-fingertip contact [N]")]
+    assert line.split()[-1] == "0.200"
+    assert json.loads(json.dumps(pressed.record()))["non_fingertip_contact_N"] == \
+        pytest.approx(0.2)

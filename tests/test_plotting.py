@@ -9,7 +9,6 @@ import pytest
 pytest.importorskip("matplotlib", reason="plotting needs matplotlib")
 
 from geodex_drake.experiments.result import ExperimentResult, Phase  # noqa: E402
-from geodex_drake.models.taxels import FINGERS  # noqa: E402
 from geodex_drake.experiments.plotting import (COLORS, finger_normal_series, force_traces_figure,  # noqa: E402
                                    held_directions, normal_tangential, plot_force_traces)
 
@@ -18,6 +17,7 @@ from geodex_drake.experiments.plotting import (COLORS, finger_normal_series, for
 # the raw force is 1.8 N along the sensed normal. Normals into the object, in W.
 NORMALS = {"thumb": [0, 1.0, 0], "index": [0, -1.0, 0], "middle": [0, -0.6, -0.8],
            "ring": [1.0, 0, 0]}
+HAND = tuple(NORMALS)  # the hand's fingers: the per-finger arrays' rows
 PHASES = [Phase("grasp", 0.0, 1.0), Phase("lift", 1.0, 1.5), Phase("hold lifted", 1.5, 2.5),
           Phase("put down", 2.5, 3.0)]
 METRICS = {"force_error_N": 0.0312, "force_error_true_N": None, "object_rotation_deg": 0.4,
@@ -25,19 +25,21 @@ METRICS = {"force_error_N": 0.0312, "force_error_true_N": None, "object_rotation
 
 
 def synthetic_result(*, fingers=("thumb", "index", "middle"), feedback="estimated",
-                     pivot=False, normals=True, metrics=METRICS, seed=3):
+                     pivot=False, normals=True, metrics=METRICS, seed=3, hand=HAND):
+    """hand: the hand's fingers (hand_fingers), each with a normal of NORMALS (by name, or
+    in its order for other names)."""
     times = np.round(np.arange(0.0, 3.0, 0.01), 10)
     k = len(times)
-    rows = [FINGERS.index(f) for f in fingers]
-    n = np.zeros((k, len(FINGERS), 3))
-    desired, true, raw = (np.zeros((k, len(FINGERS), 3)) for _ in range(3))
+    rows = [hand.index(f) for f in fingers]
+    n = np.zeros((k, len(hand), 3))
+    desired, true, raw = (np.zeros((k, len(hand), 3)) for _ in range(3))
     up = np.array([0, 0, 1.0])
     for row in rows:
-        n[:, row] = NORMALS[FINGERS[row]]
+        n[:, row] = NORMALS.get(hand[row], list(NORMALS.values())[row % len(NORMALS)])
         desired[:, row] = 2.0 * n[:, row] + 0.5 * up
         true[:, row] = 1.5 * n[:, row] + 0.3 * up
         raw[:, row] = 1.8 * n[:, row]
-    in_contact = np.zeros((k, len(FINGERS)), dtype=bool)
+    in_contact = np.zeros((k, len(hand)), dtype=bool)
     in_contact[:, rows] = True
     angle = reference = None
     if pivot:
@@ -45,11 +47,13 @@ def synthetic_result(*, fingers=("thumb", "index", "middle"), feedback="estimate
         angle = reference + 2.0 * np.exp(-times) * np.sin(5 * times)
     return ExperimentResult(
         scenario="cube_pivot" if pivot else "wrench_grasp", feedback=feedback, seed=seed,
-        fingers=list(fingers), times=times, desired=desired, estimated=desired.copy(),
+        fingers=list(fingers), hand_fingers=tuple(hand), times=times, desired=desired,
+        estimated=desired.copy(),
         raw=raw, true=true, object_position=np.zeros((k, 3)),
         object_rotation=np.tile(np.eye(3), (k, 1, 1)), hand_position=np.zeros((k, 3)),
         hand_rotation=np.tile(np.eye(3), (k, 1, 1)), planner_status=np.zeros(k),
-        estimator_status=np.zeros(k), in_contact=in_contact, object_angle_deg=angle,
+        estimator_status=np.zeros(k), in_contact=in_contact,
+        non_fingertip_contact=np.zeros(k), object_angle_deg=angle,
         object_angle_reference_deg=reference, normals=n if normals else None,
         phases=list(PHASES), force_error_window=(1.5, 3.0), metrics=dict(metrics))
 
@@ -97,7 +101,7 @@ def test_normal_tangential_splits_each_force_along_its_normal():
 
 def test_finger_normals_prefer_the_sensed_normal_then_the_plan():
     result = synthetic_result()
-    thumb = FINGERS.index("thumb")
+    thumb = HAND.index("thumb")
     result.normals[:50, thumb] = [1.0, 0, 0]     # a pad normal while the thumb reads nothing
     result.in_contact[:50, thumb] = False
     normals, source = finger_normal_series(result, "thumb")
@@ -139,6 +143,22 @@ def test_the_figure_draws_four_traces_per_finger_with_the_fed_back_one_thick():
     lines = traces(force_axes(force_traces_figure(synthetic_result()))["index", "tangential"])
     assert list(lines) == ["desired", "estimated, fed back", "raw (normal only)", "true"]
     assert lines["estimated, fed back"].get_linewidth() > lines["raw (normal only)"].get_linewidth()
+
+
+def test_the_rows_are_the_hand_fingers_of_the_result_not_the_allegros():
+    # A three-finger hand: its arrays have three rows, its names are its own.
+    hand = ("f0", "f1", "f2")
+    result = synthetic_result(fingers=("f0", "f2"), hand=hand)
+    assert result.true.shape[1] == 3
+    axes = force_axes(force_traces_figure(result))
+    assert sorted({finger for finger, _ in axes}) == ["f0", "f2"]
+    # f2's row carries NORMALS' third direction (middle's, z component -0.8): its true
+    # normal force is 1.5 + 0.3 * (-0.8).
+    np.testing.assert_allclose(traces(axes["f2", "normal"])["true"].get_ydata(), 1.26)
+    with pytest.raises(ValueError, match="result.fingers must be distinct names from"):
+        force_traces_figure(dc.replace(result, fingers=["thumb"]))
+    with pytest.raises(ValueError, match=r"result.desired must have shape \(300, 4, 3\)"):
+        force_traces_figure(dc.replace(result, hand_fingers=(*hand, "f3")))
 
 
 def test_the_figure_shades_the_phases_and_names_them_once_at_the_top():
@@ -210,7 +230,7 @@ def test_a_pivot_adds_its_angle_across_both_columns():
 def test_a_reading_taken_as_a_lower_bound_is_banded_on_its_finger_only():
     result = synthetic_result()
     bounds = np.zeros(result.in_contact.shape, dtype=bool)
-    bounds[100:200, FINGERS.index("index")] = True
+    bounds[100:200, HAND.index("index")] = True
     axes = force_axes(force_traces_figure(dc.replace(result, lower_bounds=bounds)))
     (band,) = [c for c in axes["index", "normal"].collections if c.get_gid() == "lower bound"]
     x = band.get_paths()[0].vertices[:, 0]

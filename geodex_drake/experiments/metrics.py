@@ -1,12 +1,12 @@
 """How a run is judged: a grasp's figures (force errors, the object's rotation and
-displacement in the hand, the lift) and a pivot's (the angle's error, the pivot's slip),
-each against the scenario's metrics."""
+displacement in the hand, the lift, the robot's contacts with the object outside the grasp's
+fingertips) and a pivot's (the angle's error, the pivot's slip), each against the scenario's
+metrics."""
 
 import numpy as np
 from pydrake.math import RotationMatrix
 
 from geodex_drake.experiments.result import ExperimentResult
-from geodex_drake.models.taxels import FINGERS
 from geodex_drake.station.scenario import Scenario
 
 
@@ -34,17 +34,23 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
         in the same window [m];
     lift_m: how far the object rose with the flange (its highest point in the window
         minus its height at hold_start) [m];
+    non_fingertip_contact_N: the largest contact force between the object and a body of
+        the robot other than the grasp's fingertips (a phalanx, the palm, another
+        fingertip, the arm) in the same window [N]: a force that no reading of the grasp
+        accounts for (result.non_fingertip_contact);
     judged: the run lasts to the end of the windows (scenario.duration >=
         metrics.lift_end); a shorter run has only part of them to go by, and is not judged;
     success: judged, and every grasp finger touches the object at the end of that window
         (still grasped; a grasp that never touched, or let go, fails), rotation <=
         max_rotation (if judged), displacement <= max_displacement, and the object
         followed at least min_lift_fraction of the lift (not dropped); for a pivot, judged
-        and pivot_metrics' success. A run that is not judged is no success (False; the
-        summary shows it as n/a, metric_text)."""
+        and pivot_metrics' success; and, for both, non_fingertip_contact_N <=
+        metrics.max_non_fingertip_contact (None: not judged): a grasp held partly by what
+        no sensor sees is no success of the sensed grasp. A run that is not judged is no
+        success (False; the summary shows it as n/a, metric_text)."""
     spec = scenario.metrics
     t = result.times
-    fingers = [FINGERS.index(f) for f in result.fingers]
+    fingers = [result.hand_fingers.index(f) for f in result.fingers]
     late = (t >= spec.convergence_time) & (t <= spec.lift_end)
     touching = (late[:, None] & result.in_contact[:, fingers]
                 & (np.linalg.norm(result.true[:, fingers], axis=2) > 0))  # (K, grasp fingers)
@@ -79,14 +85,18 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
              and (spec.max_rotation is None or rotation <= spec.max_rotation))
     fed_back = (None if result.observed is None
                 else error(result.observed, along_normals=scenario.admittance.error == "normal"))
+    touched = (float(np.max(result.non_fingertip_contact[window])) if window.any() else None)
+    limit = getattr(spec, "max_non_fingertip_contact", 0.05)
+    untouched = limit is None or (touched is not None and touched <= limit)
     metrics = {"force_error_N": fed_back,
                "force_error_true_N": error(result.true),
                "object_rotation_deg": rotation, "object_displacement_m": displacement,
-               "lift_m": lift, "success": bool(still and lifted)}
+               "lift_m": lift, "non_fingertip_contact_N": touched,
+               "success": bool(still and lifted)}
     if scenario.pivot is not None:
         metrics.update(pivot_metrics(result, scenario))
     judged = scenario.duration >= spec.lift_end
-    metrics.update(judged=judged, success=judged and metrics["success"])
+    metrics.update(judged=judged, success=judged and metrics["success"] and untouched)
     return metrics
 
 

@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geodex_drake.models.taxels import FINGERS, check_fingers
+from geodex_drake.models.taxels import check_fingers
 from geodex_drake.systems.common import FEEDBACK
 
 # The same colours as the Meshcat arrows (systems.force_visualizer.ARROW_STYLES).
@@ -88,7 +88,7 @@ def finger_normal_series(result, finger: str) -> tuple[np.ndarray | None, str | 
     result.in_contact, when the result has it, or a normal of length < 0.5); ("planned")
     else result.desired's direction, held where there is no plan; (None, None) if the
     finger has neither."""
-    row = FINGERS.index(finger)
+    row = _row(result, finger)
     normals = getattr(result, "normals", None)
     if normals is not None:
         normals = np.asarray(normals, dtype=float)[:, row]
@@ -112,12 +112,22 @@ def normal_tangential(forces, normals) -> tuple[np.ndarray, np.ndarray]:
     return normal, np.linalg.norm(forces - normal[:, None] * normals, axis=1)
 
 
+def _row(result, finger: str) -> int:
+    """The index of `finger` in the result's per-finger arrays (result.hand_fingers)."""
+    return tuple(result.hand_fingers).index(finger)
+
+
 def _check_result(result, fingers):
     times = np.asarray(result.times, dtype=float)
     if times.ndim != 1 or len(times) < 1:
         raise ValueError(f"result.times must be a (K,) array with K >= 1, got shape "
                          f"{times.shape}")
-    shape = (len(times), len(FINGERS), 3)
+    hand = result.hand_fingers
+    if (isinstance(hand, str) or not isinstance(hand, (tuple, list)) or not hand
+            or len(set(hand)) != len(hand)):
+        raise ValueError(f"result.hand_fingers must be a tuple of distinct finger names, got "
+                         f"{hand!r}")
+    shape = (len(times), len(hand), 3)
     for name in (*SIGNALS, "normals"):
         value = getattr(result, name, None)
         if value is None and name == "normals":
@@ -133,8 +143,8 @@ def _check_result(result, fingers):
                              f"{np.shape(flags)}")
     if result.feedback not in FEEDBACK:
         raise ValueError(f"result.feedback must be one of {FEEDBACK}, got {result.feedback!r}")
-    fingers = (check_fingers(result.fingers, name="result.fingers") if fingers is None
-               else check_fingers(fingers))
+    fingers = (check_fingers(result.fingers, name="result.fingers", known=hand)
+               if fingers is None else check_fingers(fingers, known=hand))
     for name in ("object_angle_deg", "object_angle_reference_deg"):
         value = getattr(result, name, None)
         if value is not None and np.shape(value) != times.shape:
@@ -264,7 +274,7 @@ def force_traces_figure(result, *, fingers=None, dpi: int = 100):
 def _draw_finger(pair, result, finger, times, phases, window) -> str | None:
     """One finger's row: its normal and tangential forces on the axes `pair`; returns where
     its normal came from (finger_normal_series)."""
-    row = FINGERS.index(finger)
+    row = _row(result, finger)
     normals, source = finger_normal_series(result, finger)
     for signal in SIGNALS:
         forces = np.asarray(getattr(result, signal), dtype=float)[:, row]

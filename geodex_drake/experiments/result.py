@@ -3,6 +3,8 @@ phases of the scenario's motion (scenario_phases), in the units and frames of th
 ports."""
 
 import dataclasses as dc
+import hashlib
+import json
 from typing import NamedTuple
 
 import numpy as np
@@ -10,6 +12,7 @@ import numpy as np
 from geodex_drake.station.scenario import Scenario
 
 _STILL = 1e-6  # [m] flange offsets closer than this are the same place
+Q0_RESOLUTION = 1e-6  # [rad or m] q0 is rounded to this before it is hashed (positions_sha256)
 
 class Phase(NamedTuple):
     """A stretch of a run that the scenario's motion makes: its name, start and end [s]."""
@@ -70,26 +73,47 @@ def scenario_phases(scenario: Scenario) -> list[Phase]:
     return phases
 
 
+def positions_sha256(q) -> str:
+    """The identity of a configuration: the SHA-256 (64 hex digits) of the JSON list of the
+    positions `q` (a plant's generalized positions [rad, m]) as integer multiples of
+    Q0_RESOLUTION (1e-6), rounded to the nearest. Rounding first makes it blind to last-bit
+    float noise, so that two machines that found the same grasp give the same digest (a
+    position within noise of a rounding boundary can still tell them apart); any
+    difference of a micro-unit or more changes it. Raises ValueError on a non-finite q."""
+    q = np.asarray(q, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"q must be finite, got {q!r}")
+    steps = [int(v) for v in np.rint(q / Q0_RESOLUTION)]
+    return hashlib.sha256(json.dumps(steps).encode()).hexdigest()
+
+
 @dc.dataclass
 class ExperimentResult:
     """The logged signals of one run and its metrics.
 
-    times: (K,) [s]. desired, estimated, raw, true: (K, 4, 3) forces ON the object per
-    finger in W [N] (finger order thumb, index, middle, ring; zero for fingers not in the
-    grasp); desired is what the controller gets: the plan, plus for a tracked pivot the
-    PivotTracker's correction. object_position: (K, 3) [m] and object_rotation: (K, 3, 3) in W; hand_position,
-    hand_rotation: the same for the hand's base (hand_root). object_angle_deg and
-    object_angle_reference_deg: (K,) for the pivoting scenarios, else None.
-    planner_status, estimator_status: (K,) Status values. in_contact: (K, 4) bool, the
-    fingertip reads a force (tactile_sensor.in_contact). taxel_forces: (K, 4, 42) the
-    taxel readings [N]. normals: (K, 4, 3) the sensed unit contact normal per fingertip in
-    W, into the object (tactile_sensor.contact_normals_W: the pad normal where the
-    fingertip reads nothing); None for results built without it. lower_bounds: (K, 4)
-    bool, the touching grasp fingers whose reading the estimator was told is a lower
-    bound (force_estimator.saturated_fingers: the sensor's saturation flags, or an
-    EffortCheck's); None for results built without it. phases: the scenario's
-    phases (scenario_phases). force_error_window: (start, end) [s], the samples the force
-    errors are averaged over (metrics.convergence_time to metrics.lift_end), or None.
+    fingers: the grasp's fingers; hand_fingers: the hand's sensed fingers (a tuple, the
+    robot's layout's fingers, in port order), which index every per-finger array below
+    (F = len(hand_fingers)). times: (K,) [s]. desired, estimated, raw, true: (K, F, 3)
+    forces ON the object per finger in W [N] (zero for fingers not in the grasp); desired
+    is what the controller gets: the plan, plus for a tracked pivot the PivotTracker's
+    correction. object_position: (K, 3) [m] and object_rotation: (K, 3, 3) in W;
+    hand_position, hand_rotation: the same for the hand's base (hand_root).
+    object_angle_deg and object_angle_reference_deg: (K,) for the pivoting scenarios, else
+    None. planner_status, estimator_status: (K,) Status values. in_contact: (K, F) bool,
+    the fingertip reads a force (tactile_sensor.in_contact). non_fingertip_contact: (K,)
+    [N], the largest contact force between the object and a body of the robot other than
+    the grasp's fingertips (RobotContactMonitor's max_contact_force): what no sensor of
+    the grasp sees. taxel_forces: (K, F, taxels) the taxel readings [N]. normals: (K, F, 3)
+    the sensed unit contact normal per fingertip in W, into the object
+    (tactile_sensor.contact_normals_W: the pad normal where the fingertip reads nothing);
+    None for results built without it. lower_bounds: (K, F) bool, the touching grasp
+    fingers whose reading the estimator was told is a lower bound
+    (force_estimator.saturated_fingers: the sensor's saturation flags, or an
+    EffortCheck's); None for results built without it. phases: the scenario's phases
+    (scenario_phases). force_error_window: (start, end) [s], the samples the force errors
+    are averaged over (metrics.convergence_time to metrics.lift_end), or None. q0: the
+    station's initial positions (the plant's default positions: the planned grasp) [rad,
+    m], or None for results built without it; record() identifies it by positions_sha256.
     metrics: see `grasp_metrics`.
     """
 
@@ -97,6 +121,7 @@ class ExperimentResult:
     feedback: str
     seed: int
     fingers: list
+    hand_fingers: tuple
     times: np.ndarray
     desired: np.ndarray
     estimated: np.ndarray
@@ -109,6 +134,7 @@ class ExperimentResult:
     planner_status: np.ndarray
     estimator_status: np.ndarray
     in_contact: np.ndarray
+    non_fingertip_contact: np.ndarray
     taxel_forces: np.ndarray = None
     object_angle_deg: np.ndarray = None
     object_angle_reference_deg: np.ndarray = None
@@ -117,6 +143,7 @@ class ExperimentResult:
     phases: list = dc.field(default_factory=list)
     force_error_window: tuple | None = None
     wall_time_s: float = 0.0
+    q0: np.ndarray = None
     metrics: dict = dc.field(default_factory=dict)
 
     @property
@@ -130,8 +157,10 @@ class ExperimentResult:
         return bool(self.metrics.get("success", False))
 
     def record(self) -> dict:
-        """The run's identity and metrics, for JSON."""
+        """The run's identity and metrics, for JSON: q0_sha256 is positions_sha256(q0),
+        the grasp the run started from (None without q0)."""
         return {"scenario": self.scenario, "feedback": self.feedback, "seed": self.seed,
+                "q0_sha256": None if self.q0 is None else positions_sha256(self.q0),
                 **{key: (v if v is None or isinstance(v, bool) else float(v))
                    for key, v in self.metrics.items()},
                 "wall_time_s": self.wall_time_s,

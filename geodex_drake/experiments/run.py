@@ -15,10 +15,10 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from geodex_drake.experiments.metrics import grasp_metrics
 from geodex_drake.experiments.result import ExperimentResult, scenario_phases
-from geodex_drake.models.robot import HAND, HAND_ROOT
-from geodex_drake.models.taxels import FINGERS
+from geodex_drake.station.motion import GetObjectBody, StationMotion
 from geodex_drake.station.scenario import Scenario
 from geodex_drake.station.station import MakeStation
+from geodex_drake.systems.contact_monitor import RobotContactMonitor
 
 LOG_PERIOD = 0.01  # [s]
 # ExperimentResult's signals: the station's output ports they are logged from.
@@ -36,13 +36,20 @@ LOGGED_PORTS = {"desired": "force_planner.desired_forces_W",
 # A pivot with tracking: "desired" is what the controller gets, the plan plus the tracker's
 # correction (PivotTracker).
 TRACKED_DESIRED = "pivot_tracker.desired_forces_W"
+CONTACT_MONITOR = "robot_contact_monitor"  # RunExperiment's RobotContactMonitor, beside the station
+
 
 def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
-                  html: str | None = None) -> ExperimentResult:
+                  html: str | None = None, motion: StationMotion | None = None) -> ExperimentResult:
     """Simulates `scenario` for its duration and returns the logged result. With
     `progress`, prints the simulated time on one line; with `meshcat`, records the
-    run (and writes it to `html` as a self-contained page, if given)."""
-    station = MakeStation(scenario, meshcat=meshcat)
+    run (and writes it to `html` as a self-contained page, if given). motion: what the
+    station follows (MakeStation's; default: PlanStationMotion(scenario)).
+
+    Beside the station, a RobotContactMonitor (AddRobotContactMonitor) on the station's
+    plant.contact_results logs the object's contacts with the robot's bodies other than
+    the grasp's fingertips (ExperimentResult.non_fingertip_contact)."""
+    station = MakeStation(scenario, meshcat=meshcat, motion=motion)
     builder = DiagramBuilder()
     builder.AddSystem(station)
     ports = dict(LOGGED_PORTS)
@@ -50,6 +57,9 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
         ports["desired"] = TRACKED_DESIRED
     logs = {name: LogVectorOutput(station.GetOutputPort(port), builder, LOG_PERIOD)
             for name, port in ports.items()}
+    monitor = AddRobotContactMonitor(builder, station, scenario)
+    logs["non_fingertip_contact"] = LogVectorOutput(
+        monitor.get_max_contact_force_output_port(), builder, LOG_PERIOD)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -74,6 +84,26 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
     return result
 
 
+def AddRobotContactMonitor(builder, station, scenario: Scenario) -> RobotContactMonitor:
+    """Adds a RobotContactMonitor named CONTACT_MONITOR to `builder` (which holds the
+    MakeStation diagram `station` of `scenario`), fed by the station's
+    plant.contact_results: the robot is scenario.robot's arm (if any) and hand, the
+    allowed bodies the fingertips of the grasp's fingers (the bodies of the robot layout's
+    fingertip frames)."""
+    plant = station.GetSubsystemByName("plant")
+    robot = scenario.robot
+    hand = plant.GetModelInstanceByName(robot.hand)
+    instances = [hand] + ([] if robot.arm is None else [plant.GetModelInstanceByName(robot.arm)])
+    layout = robot.layout()
+    fingertips = [plant.GetFrameByName(layout.frame_name(finger), hand).body()
+                  for finger in scenario.grasp.fingers]
+    monitor = builder.AddNamedSystem(CONTACT_MONITOR, RobotContactMonitor(
+        plant, GetObjectBody(plant, scenario.object), instances, fingertips))
+    builder.Connect(station.GetOutputPort("plant.contact_results"),
+                    monitor.get_contact_results_input_port())
+    return monitor
+
+
 def _advance(simulator, scenario, progress, start):
     """Advances to the end; the progress line is redrawn on a terminal, and printed
     every tenth of the run otherwise (logs, CI)."""
@@ -96,14 +126,18 @@ def _advance(simulator, scenario, progress, start):
 def _make_result(scenario, plant, data, wall) -> ExperimentResult:
     times = data["desired"].sample_times()
     k = len(times)
+    hand_fingers = scenario.robot.layout().fingers
+    slots = len(hand_fingers)
 
     def forces(name):
-        return data[name].data().T[:, :3 * len(FINGERS)].reshape(k, len(FINGERS), 3)
+        return data[name].data().T[:, :3 * slots].reshape(k, slots, 3)
 
     positions = data["positions"].data().T[:, :plant.num_positions()]
     context = plant.CreateDefaultContext()
-    body = plant.GetBodyByName(scenario.object)
-    hand_root = plant.GetFrameByName(HAND_ROOT, plant.GetModelInstanceByName(HAND))
+    q0 = plant.GetPositions(context)  # the plant's default positions: the planned grasp
+    body = GetObjectBody(plant, scenario.object)
+    hand_root = plant.GetFrameByName(scenario.robot.hand_root,
+                                     plant.GetModelInstanceByName(scenario.robot.hand))
     object_X, hand_X = [], []
     for q in positions:
         plant.SetPositions(context, q)
@@ -117,7 +151,8 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         reference = pivot.angle(times)
     return ExperimentResult(
         scenario=scenario.name, feedback=scenario.feedback, seed=scenario.random_seed,
-        fingers=list(scenario.grasp.fingers), times=times, desired=forces("desired"),
+        fingers=list(scenario.grasp.fingers), hand_fingers=hand_fingers, times=times,
+        desired=forces("desired"),
         estimated=forces("estimated"), raw=forces("raw"), true=forces("true"),
         object_position=np.array([X.translation() for X in object_X]),
         object_rotation=object_R, object_angle_deg=angle, object_angle_reference_deg=reference,
@@ -126,8 +161,9 @@ def _make_result(scenario, plant, data, wall) -> ExperimentResult:
         planner_status=data["planner_status"].data()[0],
         estimator_status=data["estimator_status"].data()[0],
         in_contact=data["in_contact"].data().T > 0.5,
-        taxel_forces=data["taxel_forces"].data().T.reshape(k, len(FINGERS), -1),
+        non_fingertip_contact=data["non_fingertip_contact"].data()[0],
+        taxel_forces=data["taxel_forces"].data().T.reshape(k, slots, -1),
         normals=forces("normals"), lower_bounds=data["lower_bounds"].data().T > 0.5,
         phases=scenario_phases(scenario),
         force_error_window=(scenario.metrics.convergence_time, scenario.metrics.lift_end),
-        wall_time_s=wall)
+        wall_time_s=wall, q0=q0)

@@ -8,6 +8,7 @@ METRIC_ROWS = [("success", "success", lambda v: "yes" if v else "no"),
                ("object displacement [mm]", "object_displacement_m",
                 lambda v: f"{1000 * v:.1f}"),
                ("lift [cm]", "lift_m", lambda v: f"{100 * v:.1f}"),
+               ("non-fingertip contact [N]", "non_fingertip_contact_N", lambda v: f"{v:.3f}"),
                ("angle RMS error [deg]", "angle_rms_deg", lambda v: f"{v:.2f}"),
                ("final angle error [deg]", "final_angle_error_deg", lambda v: f"{v:.2f}"),
                ("pivot slip [mm]", "pivot_slip_m", lambda v: f"{1000 * v:.1f}")]
