@@ -403,3 +403,55 @@ def test_the_tactile_fields_a_scenario_sets_are_kept_and_not_held_to_its_preset(
     assert noisy.tactile.enable_noise and noisy.tactile.enable_threshold
     with pytest.raises(ValueError, match=r"'_tactile_given' is not a scenario field"):
         LoadScenario(scenario_name="wrench_grasp", overrides={"_tactile_given": ["sensor"]})
+
+
+@pytest.mark.parametrize("robot, pattern", [
+    ({"hand": ""}, "robot.hand must be a non-empty name, got ''"),
+    ({"hand_root": " "}, "robot.hand_root must be a non-empty name, got ' '"),
+    ({"arm": ""}, "robot.arm (or null) must be a non-empty name, got ''"),
+    ({"fingertips": {}}, "robot.fingertips (or null) must map one or more finger names to "
+                         "distinct fingertip body names, got {}"),
+    ({"fingertips": {"thumb": "thumb_tip", "index": "thumb_tip"}},
+     "distinct fingertip body names, got {'thumb': 'thumb_tip', 'index': 'thumb_tip'}"),
+    ({"taxel_layout": "no/such_layout.yaml"}, "robot.taxel_layout='no/such_layout.yaml' is "
+                                              "not a file (looked for /"),
+    ({"arm": None, "flange": "fr3_link7"}, "robot.flange='fr3_link7' is not used: robot.arm "
+                                           "is null (no arm); leave it unset ('fr3_link8')"),
+    ({"arm": None}, "]]) is not used: robot.arm is null (no arm); leave arm_motion unset"),
+    ({"fingertips": {"thumb": "thumb_tip", "index": "index_tip"}},
+     "grasp.fingers must be distinct names from ('thumb', 'index'), got ['thumb', 'index', "
+     "'middle']"),
+])
+def test_a_bad_robot_is_refused_naming_the_field(robot, pattern):
+    """RobotSpec.check, from Scenario.check: names, the fingertips, the layout file, the
+    settings an armless robot does not read, and the grasp's fingers against the hand's."""
+    with pytest.raises(ValueError, match=re.escape(pattern)):
+        LoadScenario(scenario_name="wrench_grasp", overrides={"robot": robot})
+
+
+def test_a_robot_of_other_fingers_or_no_arm_loads(tmp_path):
+    """The negative controls of the refusals above: a hand whose fingers have other names
+    carries a grasp of those names (GraspSpec.check used to hold grasp.fingers to the
+    Allegro's); an armless robot with the arm's motion unset, a layout file given by path."""
+    from geodex_drake._paths import models_dir
+    from geodex_drake.models.taxels import TAXEL_FILE
+    hand = {"thumb": "thumb_tip", "first": "index_tip"}
+    scenario = LoadScenario(scenario_name="sphere_pinch", overrides={
+        "robot": {"fingertips": hand}, "grasp": {"fingers": ["thumb", "first"]}})
+    assert scenario.robot.layout().fingers == ("thumb", "first")
+    assert scenario.grasp.fingers == ["thumb", "first"]
+    with pytest.raises(ValueError, match=re.escape(
+            "grasp.fingers must be distinct names from ('thumb', 'index', 'middle', 'ring'), "
+            "got ['thumb', 'first']")):
+        LoadScenario(scenario_name="sphere_pinch", overrides={"grasp": {"fingers": ["thumb",
+                                                                                 "first"]}})
+    layout = tmp_path / "taxels.yaml"
+    layout.write_text((models_dir() / TAXEL_FILE).read_text())
+    armless = LoadScenario(scenario_name="wrench_grasp", overrides={
+        "robot": {"arm": None, "taxel_layout": str(layout)},
+        "arm_motion": {"times": [0.0], "offsets": [[0.0, 0.0, 0.0]]}})
+    assert armless.robot.arm is None and armless.robot.layout().source == str(layout)
+    layout.write_text("taxels: []\n")
+    with pytest.raises(ValueError, match=r"robot.taxel_layout: malformed taxel layout file"):
+        LoadScenario(scenario_name="wrench_grasp", overrides={"robot": {"taxel_layout":
+                                                                        str(layout)}})

@@ -27,7 +27,7 @@ from geodex_drake.geometry.pivot import PivotReference
 from geodex_drake.models import PLANT_CONFIG
 from geodex_drake.models.fingertip_contact import FingertipContact
 from geodex_drake.models.robot import ARM, FLANGE, HAND, HAND_ROOT
-from geodex_drake.models.taxels import TaxelLayout, check_fingers
+from geodex_drake.models.taxels import FINGERS, TaxelLayout, check_fingers
 from geodex_drake.systems.admittance import AdmittanceParams
 from geodex_drake.systems.common import FEEDBACK, ObjectParams, refuse_unused
 from geodex_drake.systems.effort_check import EffortCheckParams
@@ -58,6 +58,12 @@ def _check_number(name, value, *, low=0.0, high=math.inf, above=False, none=Fals
     """real() of the validation module, or None where `none` allows it."""
     if not (value is None and none):
         real(f"{name}{' (or null)' if none else ''}", value, low=low, high=high, open_low=above)
+
+
+def _check_name(name, value) -> None:
+    """Raises ValueError naming `name` unless `value` is a non-empty string."""
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(f"{name} must be a non-empty name, got {value!r}")
 
 
 class FieldsOnly:
@@ -109,9 +115,10 @@ class GraspSpec(FieldsOnly):
     nominal_positions: dict[str, float] = dc.field(default_factory=dict)
     link_clearance: float | None = 0.002
 
-    def check(self) -> None:
-        """Raises ValueError naming a bad field (grasp.fingers: by models.taxels.check_fingers)."""
-        check_fingers(self.fingers, name="grasp.fingers")  # validates; the order stays
+    def check(self, hand_fingers=FINGERS) -> None:
+        """Raises ValueError naming a bad field (grasp.fingers: by models.taxels.check_fingers,
+        against `hand_fingers`, the hand's sensed fingers; Scenario.check passes the robot's)."""
+        check_fingers(self.fingers, name="grasp.fingers", known=hand_fingers)  # the order stays
         if not (len(self.fingers) == len(self.contact_points) == len(self.contact_normals)):
             raise ValueError(f"grasp.fingers, grasp.contact_points and grasp.contact_normals "
                              f"must have one entry per finger, got {len(self.fingers)}, "
@@ -237,6 +244,38 @@ class RobotSpec(FieldsOnly):
     taxel_layout: str | None = None
     fingertips: dict[str, str] | None = None
 
+    def check(self) -> TaxelLayout:
+        """Raises ValueError naming a bad field: a name that is empty (or not a string),
+        fingertips that are not a non-empty mapping of finger names to distinct body names,
+        a taxel_layout that is not a file (with the path it resolves to), a layout file
+        that does not load, or a flange set with no arm (nothing reads it). Returns the
+        layout it loaded (layout()), so that a caller loads it once. Changes nothing."""
+        if self.arm is None:
+            refuse_unused("robot.", self, RobotSpec(), "robot.arm is null (no arm)",
+                          names=("flange",))
+        else:
+            _check_name("robot.arm (or null)", self.arm)
+        for name in ("flange", "hand", "hand_root"):
+            _check_name(f"robot.{name}", getattr(self, name))
+        tips = self.fingertips
+        if tips is not None and (
+                not isinstance(tips, dict) or not tips
+                or not all(isinstance(k, str) and k.strip() and isinstance(v, str) and v.strip()
+                           for k, v in tips.items())
+                or len(set(tips.values())) != len(tips)):
+            raise ValueError(f"robot.fingertips (or null) must map one or more finger names to "
+                             f"distinct fingertip body names, got {tips!r}")
+        if self.taxel_layout is not None:
+            _check_name("robot.taxel_layout (or null)", self.taxel_layout)
+            path = Path(self.taxel_layout)
+            if not path.is_file():
+                raise ValueError(f"robot.taxel_layout={self.taxel_layout!r} is not a file "
+                                 f"(looked for {path.resolve()})")
+        try:
+            return self.layout()
+        except ValueError as error:
+            raise ValueError(f"robot.taxel_layout: {error}") from None
+
     def layout(self) -> TaxelLayout:
         """The skin's taxel layout on this hand's fingertips."""
         layout = TaxelLayout.load(self.taxel_layout)
@@ -342,8 +381,12 @@ class Scenario(FieldsOnly):
         check_seed(self.random_seed)
         _check_number("plant_config.time_step", self.plant_config.time_step)
         self.fingertip_contact.check()
-        self.grasp.check()
+        layout = self.robot.check()
+        self.grasp.check(hand_fingers=layout.fingers)
         self.arm_motion.check()
+        if self.robot.arm is None and self.arm_motion != ArmMotion():
+            raise ValueError(f"arm_motion={self.arm_motion!r} is not used: robot.arm is null "
+                             f"(no arm); leave arm_motion unset")
         if self.pivot is not None:
             self.pivot.check()
             if self.arm_motion != ArmMotion():
