@@ -66,7 +66,9 @@ def test_contact_uncertainty_is_set_with_nested_assignments():
      r"metrics.max_angle_rms=1.0 is not used: it judges pivots, and this scenario is a grasp"),
     ("cube_pivot", "{metrics: {max_rotation: null}}",
      r"metrics.max_rotation=None is not used: it judges grasps, and this scenario is a pivot "
-     r"\(judged by metrics.max_angle_rms, max_pivot_slip\)"),
+     r"\(judged by metrics.max_angle_rms, max_pivot_slip, max_non_fingertip_contact\)"),
+    ("wrench_grasp", "{metrics: {max_non_fingertip_contact: -0.1}}",
+     r"metrics.max_non_fingertip_contact \(or null\) must be finite and >= 0, got -0.1"),
     ("screwdriver_pivot", "{metrics: {lift_height: 0.0}}",
      r"metrics.lift_height=0.0 is not used: .*; leave it unset \(0.05\)"),
     ("cube_pivot", "{planner: {replan_distance: 0.01}}",
@@ -93,6 +95,10 @@ def test_each_kind_sets_its_own_success_criteria():
                         overrides="{metrics: {max_angle_rms: 1.0}}").metrics.max_angle_rms == 1.0
     assert LoadScenario(scenario_name="wrench_grasp",  # replanned from the sensed contacts
                         overrides="{planner: {replan_angle: 0.1}}").planner.replan_angle == 0.1
+    for name in ("wrench_grasp", "cube_pivot"):  # a criterion of both kinds
+        for value in (0.2, None):
+            assert LoadScenario(scenario_name=name, overrides={"metrics": {
+                "max_non_fingertip_contact": value}}).metrics.max_non_fingertip_contact == value
     assert LoadScenario(scenario_name="cube_pivot",  # extrinsic_qp: the weight is used
                         overrides="{estimator: {extrinsic_weight: 2.0}}").estimator \
         .extrinsic_weight == 2.0

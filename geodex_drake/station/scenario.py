@@ -282,9 +282,11 @@ class RobotSpec(FieldsOnly):
         return layout if self.fingertips is None else layout.with_fingertips(self.fingertips)
 
 
-# The metrics fields that judge a grasp's success, and a pivot's (MetricsSpec).
-GRASP_CRITERIA = ("max_rotation", "max_displacement", "lift_height", "min_lift_fraction")
-PIVOT_CRITERIA = ("max_angle_rms", "max_pivot_slip")
+# The metrics fields that judge a grasp's success, and a pivot's (MetricsSpec); a field in
+# both judges either kind.
+GRASP_CRITERIA = ("max_rotation", "max_displacement", "lift_height", "min_lift_fraction",
+                  "max_non_fingertip_contact")
+PIVOT_CRITERIA = ("max_angle_rms", "max_pivot_slip", "max_non_fingertip_contact")
 
 
 @dc.dataclass
@@ -297,8 +299,15 @@ class MetricsSpec(FieldsOnly):
     min_lift_fraction of it) for a grasp to succeed (0: no lift).
     Pivots: the angle's RMS error from convergence_time on must stay under
     max_angle_rms [deg], and the pivot point within max_pivot_slip [m] of its start
-    (None: not judged). A grasp is judged by the grasp criteria, a pivot by the pivot's
-    alone (GRASP_CRITERIA, PIVOT_CRITERIA): setting the other kind's is an error."""
+    (None: not judged).
+    Both kinds: max_non_fingertip_contact [N] is the largest force the object may take, in
+    the window hold_start to lift_end, from any body of the robot (the arm's and the
+    hand's model instances) other than the grasp's fingertip bodies (None: not judged).
+    The sensors are on the fingertips only: a phalanx or the palm pressing the object is
+    a force that no reading sees, and the sensed forces are then a wrong account of the
+    grasp (the estimate, the plan and the controller's error all leave it out).
+    A grasp is judged by the grasp criteria, a pivot by the pivot's (GRASP_CRITERIA,
+    PIVOT_CRITERIA): setting one that only the other kind reads is an error."""
 
     convergence_time: float = 2.0
     hold_start: float = 1.0
@@ -309,12 +318,13 @@ class MetricsSpec(FieldsOnly):
     min_lift_fraction: float = 0.8
     max_angle_rms: float = 2.0
     max_pivot_slip: float | None = 0.01
+    max_non_fingertip_contact: float | None = 0.05
 
     def check(self) -> None:
         for name in ("convergence_time", "hold_start", "lift_end", "max_displacement",
                      "lift_height", "max_angle_rms"):
             _check_number(f"metrics.{name}", getattr(self, name))
-        for name in ("max_rotation", "max_pivot_slip"):
+        for name in ("max_rotation", "max_pivot_slip", "max_non_fingertip_contact"):
             _check_number(f"metrics.{name}", getattr(self, name), none=True)
         _check_number("metrics.min_lift_fraction", self.min_lift_fraction, above=True, high=1.0)
         for name in ("convergence_time", "hold_start"):
@@ -398,7 +408,8 @@ class Scenario(FieldsOnly):
             if self.pivot is not None else ("grasp", "pivots", GRASP_CRITERIA, PIVOT_CRITERIA)
         refuse_unused("metrics.", self.metrics, MetricsSpec(),
                       f"it judges {other}, and this scenario is a {kind} (judged by "
-                      f"metrics.{', '.join(judged)})", names=unused)
+                      f"metrics.{', '.join(judged)})",
+                      names=[name for name in unused if name not in judged])
         self.hand_gains.check()
         for name in ("camera_position", "camera_target"):
             if getattr(self, name) is not None:
