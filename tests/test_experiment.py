@@ -1,6 +1,8 @@
 """A run's metrics from synthetic logs (no simulation): the force error is measured where the
 grasp touches, and is missing (None, n/a), not 0 N, when it never does; a run too short for
-its windows is not judged. And the phases of the scenarios."""
+its windows is not judged; a contact of the robot outside the grasp's fingertips fails it.
+And the phases of the scenarios, and the wrench grasp simulated with and without a phalanx
+pressing the wrench."""
 
 import dataclasses as dc
 import json
@@ -13,7 +15,11 @@ from geodex_drake.experiments.metrics import grasp_metrics
 from geodex_drake.experiments.result import ExperimentResult, Phase, scenario_phases
 from geodex_drake.experiments.summary import NOT_JUDGED, format_summary, metric_rows, metric_text
 from geodex_drake.experiments.report import table_iii_rows
+from geodex_drake.experiments.run import RunExperiment
+from geodex_drake.models.catalog import directives_file, model_file
+from geodex_drake.station.motion import GetObjectBody, PlanStationMotion
 from geodex_drake.station.scenario import LoadScenario
+from geodex_drake.station.station import MakeStation
 
 # The force error's window is [1, 2] s; the object stays put in the hand.
 SCENARIO = LoadScenario(scenario_name="wrench_grasp", overrides={"metrics": {
@@ -168,9 +174,105 @@ def test_a_contact_outside_the_grasps_fingertips_in_the_window_is_no_success():
     early = grasp_metrics(result(touching=contact(), non_fingertip=trace(
         (0.1, 0.4, 3.0), (1.0, 1.2, 0.05))), SCENARIO)
     assert early["non_fingertip_contact_N"] == pytest.approx(0.05) and early["success"]
+    # max_non_fingertip_contact None: measured, not judged.
+    unjudged = dc.replace(SCENARIO, metrics=dc.replace(SCENARIO.metrics,
+                                                       max_non_fingertip_contact=None))
+    measured = grasp_metrics(pressed, unjudged)
+    assert measured["non_fingertip_contact_N"] == pytest.approx(0.2) and measured["success"]
     # The summary and the JSON record show it.
     (line,) = [line for line in format_summary([pressed]).splitlines()
                if line.startswith("non-fingertip contact [N]")]
     assert line.split()[-1] == "0.200"
     assert json.loads(json.dumps(pressed.record()))["non_fingertip_contact_N"] == \
         pytest.approx(0.2)
+
+
+# The wrench grasp with a phalanx pressing the wrench: a soft bump (a sphere of point-contact
+# stiffness BUMP_STIFFNESS) added to the wrench's body where the hand's non-fingertip body
+# nearest to it is, BUMP_OVERLAP inside that body at the start. Built from the grasp the IK
+# found, so that the phalanx touches on any machine; soft, so that the grasp holds as well
+# as without it (the run's other figures pass) and only the contact tells them apart.
+BUMP_STIFFNESS = 300.0  # [N/m]
+BUMP_OVERLAP = 0.001    # [m]
+
+
+def _nearest_phalanx(station, scenario):
+    """(distance [m], the point p_WL of the hand's non-fingertip body nearest the object,
+    the unit direction from it into the object in W) at the station's start."""
+    plant = station.GetSubsystemByName("plant")
+    context = plant.GetMyContextFromRoot(station.CreateDefaultContext())
+    query = plant.get_geometry_query_input_port().Eval(context)
+    inspector = query.inspector()
+    hand = plant.GetModelInstanceByName(scenario.robot.hand)
+    layout = scenario.robot.layout()
+    tips = {plant.GetFrameByName(layout.frame_name(f), hand).body().index()
+            for f in layout.fingers}
+    wrench = set(plant.GetCollisionGeometriesForBody(GetObjectBody(plant, scenario.object)))
+    best = None
+    for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.05):
+        # nhat_BA_W points out of B into A.
+        for link, p_LC, other, into in ((pair.id_A, pair.p_ACa, pair.id_B, -pair.nhat_BA_W),
+                                        (pair.id_B, pair.p_BCb, pair.id_A, pair.nhat_BA_W)):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(link))
+            if (other in wrench and body.model_instance() == hand
+                    and body.index() not in tips and (best is None or pair.distance < best[0])):
+                p_WL = query.GetPoseInWorld(link).multiply(p_LC)
+                best = (pair.distance, p_WL, into)
+    X_WO = GetObjectBody(plant, scenario.object).EvalPoseInWorld(context)
+    return best, X_WO
+
+
+def _bumped_wrench(folder, scenario, station):
+    """`scenario` with the wrench's model given a bump that reaches BUMP_OVERLAP into the
+    hand's non-fingertip body nearest the wrench (written to `folder`)."""
+    (distance, p_WL, into), X_WO = _nearest_phalanx(station, scenario)
+    assert distance < 0.02  # a phalanx near the wrench, for the bump to stay small
+    radius = max(0.003, (distance + BUMP_OVERLAP) / 2)
+    p_OB = X_WO.inverse().multiply(p_WL + into * (radius - BUMP_OVERLAP))
+    bump = f"""      <collision name="bump">
+        <pose>{p_OB[0]:.9f} {p_OB[1]:.9f} {p_OB[2]:.9f} 0 0 0</pose>
+        <geometry><sphere><radius>{radius:.9f}</radius></sphere></geometry>
+        <drake:proximity_properties>
+          <drake:point_contact_stiffness>{BUMP_STIFFNESS}</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+        </drake:proximity_properties>
+      </collision>
+    </link>"""
+    model = folder / "wrench.sdf"
+    model.write_text(model_file("wrench").read_text().replace("    </link>", bump, 1))
+    directives = folder / "wrench.dmd.yaml"
+    directives.write_text(directives_file("wrench").read_text().replace(
+        "package://geodex_models/objects/wrench.sdf", model.as_uri()))
+    return LoadScenario(scenario_name=scenario.name, overrides={"directives": [
+        {"add_directives": {"file": "package://geodex_models/directives/"
+                                    "fr3_allegro_table.dmd.yaml"}},
+        {"add_directives": {"file": directives.as_uri()}}]})
+
+
+@pytest.fixture(scope="module")
+def wrench_grasp():
+    """The packaged wrench grasp and the motion planned for it (one IK for both runs)."""
+    scenario = LoadScenario(scenario_name="wrench_grasp")
+    return scenario, PlanStationMotion(scenario)
+
+
+def test_the_wrench_grasp_is_held_by_its_fingertips_alone(wrench_grasp):
+    scenario, motion = wrench_grasp
+    result = RunExperiment(scenario, motion=motion, progress=False)
+    assert result.metrics["success"] is True
+    assert result.metrics["non_fingertip_contact_N"] <= \
+        scenario.metrics.max_non_fingertip_contact
+
+
+def test_a_phalanx_pressing_the_wrench_makes_the_grasp_a_failure(wrench_grasp, tmp_path):
+    scenario, motion = wrench_grasp
+    bumped = _bumped_wrench(tmp_path, scenario, MakeStation(scenario, motion=motion))
+    result = RunExperiment(bumped, motion=motion, progress=False)
+    limit = bumped.metrics.max_non_fingertip_contact
+    assert result.metrics["non_fingertip_contact_N"] > 2 * limit
+    assert result.metrics["success"] is False
+    # Only the contact fails it: not judging it, the grasp is a success (what the run
+    # said before the contact was measured).
+    unjudged = dc.replace(bumped, metrics=dc.replace(bumped.metrics,
+                                                     max_non_fingertip_contact=None))
+    assert grasp_metrics(result, unjudged)["success"] is True

@@ -86,7 +86,7 @@ def grasp_metrics(result: ExperimentResult, scenario: Scenario) -> dict:
     fed_back = (None if result.observed is None
                 else error(result.observed, along_normals=scenario.admittance.error == "normal"))
     touched = (float(np.max(result.non_fingertip_contact[window])) if window.any() else None)
-    limit = getattr(spec, "max_non_fingertip_contact", 0.05)
+    limit = spec.max_non_fingertip_contact
     untouched = limit is None or (touched is not None and touched <= limit)
     metrics = {"force_error_N": fed_back,
                "force_error_true_N": error(result.true),
