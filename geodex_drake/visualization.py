@@ -38,7 +38,6 @@ from pydrake.systems.framework import DiagramBuilder
 
 from geodex_drake.models.catalog import ConfigurePackageMap, LoadDirectives
 from geodex_drake.models.robot import HAND, HAND_ROOT
-from geodex_drake.models.taxels import FINGERS
 from geodex_drake.systems.force_visualizer import (ARROW_STYLES, FORCE_KINDS, TAXEL_IDLE_RGBA,
                                                    ForceVisualizer, ForceVisualizerParams,
                                                    taxel_colors)
@@ -85,8 +84,8 @@ def AddGeodexVisualization(builder, meshcat, plant, scene_graph, systems, *,
         systems: the GeodexSystems returned by AddGeodexControl.
         publish_period: both visualizers' period [s] (overrides params.publish_period).
         fingers: the fingers of the grasp, whose force arrows are drawn (default: all the
-            tactile sensor's fingers; arrows of zero forces are hidden anyway). Taxels are
-            drawn on every fingertip of the sensor.
+            tactile sensor's hand_fingers; arrows of zero forces are hidden anyway). Taxels
+            are drawn on every fingertip of the sensor.
         params: the rest of ForceVisualizerParams.
     """
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
@@ -94,11 +93,13 @@ def AddGeodexVisualization(builder, meshcat, plant, scene_graph, systems, *,
     params = dc.replace(ForceVisualizerParams() if params is None else params,
                         publish_period=publish_period)
     sensor = systems.tactile_sensor
+    hand_fingers = sensor.hand_fingers()
     desired_port = systems.force_planner.get_desired_forces_output_port()
-    num_extrinsic = desired_port.size() // 3 - len(FINGERS)
+    num_extrinsic = desired_port.size() // 3 - len(hand_fingers)
     visualizer = builder.AddNamedSystem("force_visualizer", ForceVisualizer(
-        meshcat, plant, params=params, sensor_fingers=sensor.fingers(), grasp_fingers=fingers,
-        num_extrinsic=num_extrinsic, layout=sensor.layout()))
+        meshcat, plant, params=params, hand_fingers=hand_fingers, fingers=fingers,
+        num_extrinsic=num_extrinsic, layout=sensor.layout(),
+        hand_model_instance=sensor.model_instance()))
     builder.Connect(desired_port, visualizer.get_desired_forces_input_port())
     builder.Connect(systems.force_estimator.get_estimated_forces_output_port(),
                     visualizer.get_estimated_forces_input_port())

@@ -94,13 +94,13 @@ def _check(plant, x, actuation, readings, *, in_contact=(0, 1, 1, 0), saturated=
     system.get_in_contact_input_port().FixValue(context, list(in_contact))
     if saturated is not None:
         system.get_saturated_input_port().FixValue(context, saturated)
-    np.testing.assert_array_equal(system.get_understated_output_port().Eval(context),
-                                  0.0)  # the state, before the update
-    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context).value())
-    outputs = [system.GetOutputPort(name).Eval(context) for name in (
-        "lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")]
-    for output, checked in zip(outputs, system.check(context)):
+    names = ("lower_bound_fingers", "understated", "effort_normal_forces", "in_contact")
+    first = [system.GetOutputPort(name).Eval(context).copy() for name in names]
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    outputs = [system.GetOutputPort(name).Eval(context) for name in names]
+    for output, checked, before in zip(outputs, system.check(context), first):
         np.testing.assert_array_equal(output, checked)
+        np.testing.assert_array_equal(before, output)  # the first Eval: as after one update
     return outputs  # lower bound, understated, effort normal force, in contact
 
 

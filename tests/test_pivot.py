@@ -303,3 +303,64 @@ def test_object_angle_reads_back_turns_beyond_a_half_turn_and_from_any_start():
     angles = np.linspace(0.0, 270.0, 28)
     R = [ref.rotation(a) @ R0 for a in angles]
     np.testing.assert_allclose(ref.object_angle(R0, R), 10.0 + angles, atol=1e-9)
+
+
+def test_pivot_tracker_answers_its_first_eval_as_after_one_update():
+    """A fresh context, inputs fixed, the cube 1 degree off its reference: the first Eval
+    of both outputs is what one update gives (the correction), not the plan alone."""
+    tracker, context, _, _, desired = _tracker()
+    context.SetTime(5.0)
+    turned = turn_about_pivot(REF, X_WO0, float(REF.angle(5.0)) + 1.0 - SPEC.start_angle)
+    tracker.get_X_WO_input_port().FixValue(context, turned @ X_WO0)
+    first = tracker.get_desired_forces_output_port().Eval(context).copy()
+    correction = tracker.get_correction_output_port().Eval(context).copy()
+    assert np.linalg.norm(correction) > 0.3
+    np.testing.assert_allclose(first[:12], desired[:12] + correction, atol=1e-15)
+    tracker.ExecuteForcedEvents(context)  # one update
+    assert tracker.updated(context)
+    np.testing.assert_array_equal(tracker.get_correction_output_port().Eval(context),
+                                  correction)
+    np.testing.assert_array_equal(tracker.get_desired_forces_output_port().Eval(context), first)
+
+
+@pytest.mark.parametrize("hand_fingers", [("thumb", "index", "middle"),
+                                          ("f0", "thumb", "f2", "index", "f4")])
+def test_pivot_tracker_ports_are_sized_by_the_hand_fingers(hand_fingers):
+    """Three and five hand fingers: 3 n (+ the table's) and n slots; the grasp's thumb and
+    index get the same correction wherever their rows are."""
+    from geodex_drake.systems.pivot_tracker import PivotTracker, PivotTrackingParams
+    reference, context4, points4, normals4, desired4 = _tracker()
+    tracker = PivotTracker(pivot=REF, X_WO0=X_WO0, fingers=["thumb", "index"],
+                           hand_fingers=hand_fingers, num_extrinsic=4,
+                           params=PivotTrackingParams(gain=5.0))
+    n = len(hand_fingers)
+    for port, size in ((tracker.get_desired_forces_input_port(), 3 * (n + 4)),
+                       (tracker.get_contact_points_input_port(), 3 * n),
+                       (tracker.get_contact_normals_input_port(), 3 * n),
+                       (tracker.get_in_contact_input_port(), n),
+                       (tracker.get_desired_forces_output_port(), 3 * (n + 4)),
+                       (tracker.get_correction_output_port(), 3 * n)):
+        assert port.size() == size
+    rows = [hand_fingers.index("thumb"), hand_fingers.index("index")]
+    context = tracker.CreateDefaultContext()
+    points, normals, desired = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n + 4, 3))
+    points[rows], normals[rows] = points4[:2], normals4[:2]
+    desired[rows], desired[n:] = desired4.reshape(-1, 3)[:2], desired4.reshape(-1, 3)[4:]
+    in_contact = np.zeros(n)
+    in_contact[rows] = 1.0
+    turned = turn_about_pivot(REF, X_WO0, float(REF.angle(5.0)) + 1.0 - SPEC.start_angle)
+    for system, ctx, values in ((tracker, context, (desired, points, normals, in_contact)),
+                                (reference, context4, None)):
+        ctx.SetTime(5.0)
+        system.get_X_WO_input_port().FixValue(ctx, turned @ X_WO0)
+        if values is not None:
+            for port, value in zip((system.get_desired_forces_input_port(),
+                                    system.get_contact_points_input_port(),
+                                    system.get_contact_normals_input_port(),
+                                    system.get_in_contact_input_port()), values):
+                port.FixValue(ctx, np.ravel(value))
+    expected = reference.get_correction_output_port().Eval(context4).reshape(4, 3)
+    correction = tracker.get_correction_output_port().Eval(context).reshape(n, 3)
+    np.testing.assert_allclose(correction[rows], expected[:2], atol=1e-15)
+    assert np.linalg.norm(correction[rows]) > 0.3
+    np.testing.assert_array_equal(np.delete(correction, rows, axis=0), 0.0)

@@ -47,7 +47,7 @@ def fix_contacts(system, context, with_readings=True):
 
 @pytest.mark.parametrize("method", ["projection", "normal_consistent"])
 def test_estimator_equals_the_geometry(method):
-    estimator = ForceEstimator(params=ForceEstimatorParams(method=method), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(method=method, prior="none"), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
     update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
@@ -81,12 +81,11 @@ def test_estimator_fills_in_the_unmeasured_parts_from_its_prior_input():
     np.testing.assert_allclose(
         estimate(ForceEstimatorParams(), values=READINGS)[:3],
         estimate_forces(grasp_in_world(), READINGS[:3], prior=plan.forces), atol=1e-12)
-    # prior "none", or no prior connected: the paper's eq. 5, which misses the plan.
+    # prior "none": the paper's eq. 5, which misses the plan.
     paper = estimate_forces(grasp_in_world(), plan.normal_forces)
     assert np.linalg.norm(paper - plan.forces) > 0.05
-    for forces in (estimate(ForceEstimatorParams(prior="none")),
-                   estimate(ForceEstimatorParams(), connect_prior=False)):
-        np.testing.assert_allclose(forces[:3], paper, atol=1e-12)
+    np.testing.assert_allclose(estimate(ForceEstimatorParams(prior="none"))[:3], paper,
+                               atol=1e-12)
     with pytest.raises(ValueError, match="ForceEstimatorParams.prior must be one of"):
         ForceEstimator(params=ForceEstimatorParams(prior="planned"), object_params=OBJECT)
 
@@ -107,7 +106,7 @@ def test_estimator_builds_its_linear_map_once_per_contact_configuration(monkeypa
         return build(cls, contacts, *args, **kwargs)
 
     monkeypatch.setattr(LinearEstimator, "build", classmethod(counting_build))
-    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
 
@@ -137,14 +136,26 @@ def test_estimator_builds_its_linear_map_once_per_contact_configuration(monkeypa
     assert len(builds) == 3
 
 
-def test_estimator_output_reads_its_state():
-    estimator = ForceEstimator(params=ForceEstimatorParams(period=0.02), object_params=OBJECT)
+def test_estimator_without_its_planned_prior_says_how_to_fix_it():
+    """prior "plan" with prior_forces_W unconnected: an error naming the setting, the port
+    and both fixes, at the first update and at the first Eval, instead of a zero prior."""
+    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
-    np.testing.assert_array_equal(estimator.get_estimated_forces_output_port().Eval(context), 0)
-    assert estimator.get_status_output_port().Eval(context)[0] == Status.TOO_FEW_CONTACTS
-    context.SetDiscreteState(estimator.EvalUniquePeriodicDiscreteUpdate(context))
-    assert np.linalg.norm(estimator.get_estimated_forces_output_port().Eval(context)) > 1.0
+    pattern = (r"prior='plan' needs the prior_forces_W input port .* not connected: connect "
+               r"the planner's desired_forces_W .* or set ForceEstimatorParams.prior='none'")
+    with pytest.raises(RuntimeError, match=pattern):
+        estimator.EvalUniquePeriodicDiscreteUpdate(context)
+    with pytest.raises(RuntimeError, match=pattern):
+        estimator.get_estimated_forces_output_port().Eval(context)
+    # The negative controls: the prior connected, or prior "none", or the raw readings.
+    estimator.get_prior_forces_input_port().FixValue(context, np.zeros(12))
+    assert estimator.get_status_output_port().Eval(context)[0] == Status.OK
+    for params in (ForceEstimatorParams(prior="none"), ForceEstimatorParams(method="raw")):
+        system = ForceEstimator(params=params, object_params=OBJECT)
+        system_context = system.CreateDefaultContext()
+        fix_contacts(system, system_context)
+        assert system.get_status_output_port().Eval(system_context)[0] == Status.OK
 
 
 def test_estimator_raw_baseline_and_too_few_contacts():
@@ -170,7 +181,7 @@ def _observable(estimator, context):
 
 
 def test_estimator_observable_is_the_projector_onto_its_map():
-    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
     P = _observable(estimator, context)
@@ -188,7 +199,7 @@ def test_two_fingers_on_one_face_hide_their_squeeze_from_the_observable_error():
     projector removes it, and keeps the normal components."""
     points = np.array([[0, -0.015, 0], [-0.02, 0.015, 0], [0.02, 0.015, 0], [0, 0, 0.1]])
     normals = np.array([[0, 1, 0], [0, -1, 0], [0, -1, 0], [1, 0, 0]], dtype=float)
-    estimator = ForceEstimator(params=ForceEstimatorParams(),
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"),
                                object_params=ObjectParams(mass=0.3, com=[0, 0, 0]))
     context = estimator.CreateDefaultContext()
     estimator.get_finger_forces_input_port().FixValue(context, [3.0, 1.5, 1.5, 0.0])
@@ -219,7 +230,7 @@ def test_raw_observable_is_the_normal_components():
 
 
 def test_estimator_reports_degenerate_contacts():
-    estimator = ForceEstimator(params=ForceEstimatorParams(), fingers=["thumb", "index"],
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), fingers=["thumb", "index"],
                                object_params=ObjectParams(mass=0.1, com=[0.0, 0.02, 0.0]))
     context = estimator.CreateDefaultContext()
     points = np.array([[0.04, 0, 0], [-0.04, 0, 0], [0, 0, 0], [0, 0, 0]])
@@ -235,7 +246,7 @@ def test_estimator_reports_degenerate_contacts():
 
 
 def test_estimator_reports_a_saturated_finger_and_still_estimates():
-    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
     ok_forces, ok_status = estimator.estimate(context)  # `saturated` unconnected: as before
@@ -263,7 +274,7 @@ def test_estimator_reports_a_saturated_finger_and_still_estimates():
 
 
 def test_estimator_too_few_and_degenerate_come_before_saturated():
-    estimator = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
     estimator.get_saturated_input_port().FixValue(context, [0.0, 1.0, 0.0, 0.0])
@@ -349,8 +360,9 @@ def test_saturation_aware_estimator_falls_back_to_values_when_no_equilibrium_mee
     points = np.vstack([points, [0, 0, 0.1]])
     normals = np.array([[0, 0, 1]] * 3 + [[1, 0, 0]], dtype=float)
     readings = np.array([2.0, 0.9, 0.9, 0.0])
-    estimator = ForceEstimator(params=ForceEstimatorParams(method="saturation_aware"),
-                               object_params=ObjectParams(mass=0.3, com=[0, 0, 0]))
+    estimator = ForceEstimator(
+        params=ForceEstimatorParams(method="saturation_aware", prior="none"),
+        object_params=ObjectParams(mass=0.3, com=[0, 0, 0]))
     context = estimator.CreateDefaultContext()
     estimator.get_finger_forces_input_port().FixValue(context, readings)
     estimator.get_contact_points_input_port().FixValue(context, points.ravel())
@@ -372,12 +384,13 @@ def test_saturation_aware_estimator_falls_back_to_values_when_no_equilibrium_mee
 
 
 def test_estimator_names_the_grasp_fingers_that_lost_contact():
-    estimator = ForceEstimator(params=ForceEstimatorParams(),
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"),
                                fingers=["thumb", "index", "middle"], object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     missing = estimator.get_missing_fingers_output_port()
-    np.testing.assert_array_equal(missing.Eval(context), [1, 1, 1, 0])  # nothing touches yet
     fix_contacts(estimator, context)
+    estimator.get_in_contact_input_port().FixValue(context, np.zeros(4))
+    np.testing.assert_array_equal(missing.Eval(context), [1, 1, 1, 0])  # nothing touches yet
 
     def update(in_contact):
         estimator.get_in_contact_input_port().FixValue(context, in_contact)
@@ -395,7 +408,7 @@ def test_estimator_names_the_grasp_fingers_that_lost_contact():
     assert status == Status.TOO_FEW_CONTACTS
     np.testing.assert_array_equal(lost, [1, 1, 1, 0])
     # A 4-finger grasp whose ring finger does not touch: three hold, the ring is named.
-    four = ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT)
+    four = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT)
     four_context = four.CreateDefaultContext()
     fix_contacts(four, four_context)
     four_context.SetDiscreteState(four.EvalUniquePeriodicDiscreteUpdate(four_context))
@@ -421,7 +434,7 @@ def test_planner_reports_a_lift_off_as_too_few_contacts_and_holds_its_plan():
 
 
 def test_estimator_with_extrinsic_contacts_equals_the_geometry():
-    params = ForceEstimatorParams(method="extrinsic_qp", extrinsic_weight=4.0)
+    params = ForceEstimatorParams(method="extrinsic_qp", extrinsic_weight=4.0, prior="none")
     cube = ObjectParams(mass=0.15, finger_friction=0.8, extrinsic_friction=0.6)
     estimator = ForceEstimator(params=params, object_params=cube, num_extrinsic=2,
                                fingers=["thumb", "index"])
@@ -596,9 +609,11 @@ def test_planner_margin_is_zero_before_the_first_plan_then_held():
     params = ForcePlannerParams(objective="max_margin", max_force=20.0)  # a margin > 0
     planner = ForcePlanner(params=params, object_params=OBJECT)
     context = planner.CreateDefaultContext()
-    assert planner.get_margin_output_port().Eval(context)[0] == 0.0
-    assert planner.get_status_output_port().Eval(context)[0] == Status.NOT_PLANNED
     fix_contacts(planner, context, with_readings=False)
+    planner.get_in_contact_input_port().FixValue(context, [1.0, 0, 0, 0])  # no plan yet
+    assert planner.get_margin_output_port().Eval(context)[0] == 0.0
+    assert planner.get_status_output_port().Eval(context)[0] == Status.TOO_FEW_CONTACTS
+    planner.get_in_contact_input_port().FixValue(context, IN_CONTACT)
     context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
     margin = planner.get_margin_output_port().Eval(context)[0]
     expected = plan_forces(grasp_in_world(), objective="max_margin", max_force=20.0).min_margin
@@ -866,7 +881,7 @@ def test_feedforward_is_J_transpose_f_des_of_the_grasping_fingers(hand_plant):
         controller.get_contact_normals_input_port().FixValue(context, np.tile([1.0, 0, 0], 4))
         update = controller.EvalUniquePeriodicDiscreteUpdate(context)
         np.testing.assert_array_equal(controller.get_hand_actuation_output_port().Eval(
-            context), 0.0)  # the state, before the update
+            context), update.get_vector(1).value())  # before the update: what it gives
         return update.get_vector(1).value()
 
     tau = actuation(True, [0, 1, 1, 0])
@@ -1013,3 +1028,312 @@ def test_admittance_without_force_feedback_steps_nothing_and_feeds_nothing(hand_
         tau = update.get_vector(1).value()
         assert np.any(tau) == feedback
     assert np.linalg.norm(steps[True]) > 1e-4 and not np.any(steps[False])
+
+
+# --- the hand's fingers: ports sized by hand_fingers -------------------------------------
+
+THREE = ("thumb", "index", "middle")        # the Allegro's without the ring finger
+FIVE = ("f0", "thumb", "index", "f3", "middle")  # five names; the grasp's rows move
+
+
+def _moved_rows(values, hand_fingers, width=3):
+    """The 4-finger fixture's rows of thumb, index and middle (the grasp's; the ring does
+    not touch) placed at those fingers' rows of hand_fingers, zero elsewhere."""
+    out = np.zeros((len(hand_fingers), width))
+    values = np.reshape(values, (4, width))
+    for k, finger in enumerate(("thumb", "index", "middle")):
+        out[hand_fingers.index(finger)] = values[k]
+    return out.ravel() if width > 1 else out[:, 0]
+
+
+@pytest.mark.parametrize("hand_fingers", [THREE, FIVE])
+def test_estimator_and_planner_ports_are_sized_by_the_hand_fingers(hand_fingers):
+    """n = 3 or 5 hand fingers: every per-finger port has 3 n or n entries (and the
+    extrinsic contacts after); with the 4-finger fixture's grasp placed at the hand's rows,
+    the estimate and the plan are the 4-finger ones at those rows, zero elsewhere."""
+    n, rows = len(hand_fingers), [hand_fingers.index(f) for f in THREE]
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), object_params=OBJECT,
+                               hand_fingers=hand_fingers, fingers=THREE)
+    planner = ForcePlanner(params=ForcePlannerParams(), object_params=OBJECT,
+                           hand_fingers=hand_fingers, fingers=THREE)
+    for port, size in ((estimator.get_finger_forces_input_port(), n),
+                       (estimator.get_contact_points_input_port(), 3 * n),
+                       (estimator.get_contact_normals_input_port(), 3 * n),
+                       (estimator.get_in_contact_input_port(), n),
+                       (estimator.get_saturated_input_port(), n),
+                       (estimator.get_prior_forces_input_port(), 3 * n),
+                       (estimator.get_estimated_forces_output_port(), 3 * n),
+                       (estimator.get_saturated_fingers_output_port(), n),
+                       (estimator.get_missing_fingers_output_port(), n),
+                       (estimator.get_observable_output_port(), 9 * n * n),
+                       (planner.get_contact_points_input_port(), 3 * n),
+                       (planner.get_in_contact_input_port(), n),
+                       (planner.get_desired_forces_output_port(), 3 * n)):
+        assert port.size() == size, port.get_name()
+    with_table = ForceEstimator(params=ForceEstimatorParams(prior="none"),
+                                object_params=OBJECT, hand_fingers=hand_fingers,
+                                num_extrinsic=2)
+    assert with_table.get_estimated_forces_output_port().size() == 3 * (n + 2)
+    P, N = world()
+    expected = {}
+    for system, hand in ((estimator, hand_fingers), (planner, hand_fingers),
+                         (ForceEstimator(params=ForceEstimatorParams(prior="none"),
+                                         object_params=OBJECT), None),
+                         (ForcePlanner(params=ForcePlannerParams(), object_params=OBJECT), None)):
+        context = system.CreateDefaultContext()
+        move = (lambda v, width=3: np.ravel(v)) if hand is None else (
+            lambda v, width=3: _moved_rows(v, hand, width))
+        system.get_contact_points_input_port().FixValue(context, move(P))
+        system.get_contact_normals_input_port().FixValue(context, move(N))
+        system.get_in_contact_input_port().FixValue(context, move(IN_CONTACT, 1))
+        system.get_X_WO_input_port().FixValue(context, X_WO)
+        if isinstance(system, ForceEstimator):
+            system.get_finger_forces_input_port().FixValue(context, move(READINGS, 1))
+            port, kind = system.get_estimated_forces_output_port(), "estimated"
+        else:
+            port, kind = system.get_desired_forces_output_port(), "desired"
+        expected.setdefault(kind, []).append(np.reshape(port.Eval(context), (-1, 3)))
+    for kind, (forces, four) in expected.items():
+        np.testing.assert_allclose(forces[rows], four[:3], atol=1e-12)
+        assert np.linalg.norm(four[:3]) > 1.0
+        np.testing.assert_array_equal(np.delete(forces, rows, axis=0), 0.0)
+
+
+def test_the_grasp_must_be_among_the_hand_fingers_and_the_hand_s_names_distinct():
+    with pytest.raises(ValueError, match=r"fingers must be distinct names from \('thumb', "
+                                         r"'index', 'middle'\), got \['ring'\]"):
+        ForceEstimator(params=ForceEstimatorParams(), object_params=OBJECT,
+                       hand_fingers=THREE, fingers=["ring"])
+    for bad in (("thumb", "thumb"), (), "thumb", ("thumb", 3)):
+        with pytest.raises(ValueError, match=r"hand_fingers must be one or more distinct "
+                                             r"finger names .* got"):
+            ForcePlanner(params=ForcePlannerParams(), object_params=OBJECT, hand_fingers=bad)
+
+
+def _hand_layout(hand_fingers):
+    """The packaged skin on the Allegro's fingertips of hand_fingers; a fifth name's
+    "fingertip" is the palm (a body with a collision geometry and a frame)."""
+    from geodex_drake.models.taxels import TaxelLayout
+    layout = TaxelLayout.load()
+    return layout.with_fingertips({f: layout.fingertip_frames.get(f, "palm_link")
+                                   for f in hand_fingers})
+
+
+@pytest.mark.parametrize("hand_fingers", [THREE, ("thumb", "index", "middle", "ring", "palm")])
+def test_the_plant_systems_ports_are_sized_by_the_hand_fingers(hand_plant, hand_fingers):
+    """The sensor, the controller and the effort check on the Allegro plant with 3 sensed
+    fingertips (no ring) and 5 (the palm as a fifth): n and 3 n slots; the hand's joints
+    keep their 16."""
+    from geodex_drake.systems.effort_check import EffortCheck, EffortCheckParams
+    from geodex_drake.systems.tactile_sensor import TactileSensorModel, TactileSensorParams
+    layout = _hand_layout(hand_fingers)
+    n, N = len(hand_fingers), layout.num_taxels
+    sensor = TactileSensorModel(hand_plant, params=TactileSensorParams(), layout=layout)
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(), layout=layout,
+                                      fingers=["thumb", "index"])
+    check = EffortCheck(hand_plant, params=EffortCheckParams(enabled=True), layout=layout)
+    assert sensor.hand_fingers() == hand_fingers
+    for port, size in ((sensor.get_taxel_forces_output_port(), N * n),
+                       (sensor.get_finger_forces_output_port(), n),
+                       (sensor.get_contact_points_output_port(), 3 * n),
+                       (sensor.get_contact_normals_output_port(), 3 * n),
+                       (sensor.get_in_contact_output_port(), n),
+                       (sensor.get_saturated_output_port(), n),
+                       (sensor.get_true_contact_forces_output_port(), 3 * n),
+                       (sensor.get_true_finger_forces_output_port(), n),
+                       (sensor.get_noise_draws_input_port(), N * n),
+                       (sensor.get_finger_bias_draws_input_port(), 2 * n),
+                       (controller.get_desired_forces_input_port(), 3 * n),
+                       (controller.get_observed_forces_input_port(), 3 * n),
+                       (controller.get_in_contact_input_port(), n),
+                       (controller.get_observable_input_port(), 9 * n * n),
+                       (controller.get_contact_normals_input_port(), 3 * n),
+                       (controller.get_hand_desired_state_output_port(), 32),
+                       (controller.get_hand_actuation_output_port(), 16),
+                       (check.get_finger_forces_input_port(), n),
+                       (check.get_contact_normals_input_port(), 3 * n),
+                       (check.get_in_contact_input_port(), n),
+                       (check.get_saturated_input_port(), n),
+                       (check.get_lower_bound_fingers_output_port(), n),
+                       (check.get_understated_output_port(), n),
+                       (check.get_effort_normal_forces_output_port(), n),
+                       (check.get_in_contact_output_port(), n)):
+        assert port.size() == size, port.get_name()
+
+
+def test_the_controller_drives_the_index_wherever_its_row_is(hand_plant):
+    """The index's force error at its row of three hand fingers (no thumb) moves the joints
+    as the 4-finger controller's does at row 1."""
+    x, _ = _flexed_index(hand_plant)
+    steps = []
+    for hand_fingers in (None, ("index", "middle", "ring")):
+        n = 4 if hand_fingers is None else 3
+        row = 1 if hand_fingers is None else 0
+        controller = AdmittanceController(
+            hand_plant, params=AdmittanceParams(error="full"), hand_fingers=hand_fingers,
+            layout=None if hand_fingers is None else _hand_layout(hand_fingers))
+        context = controller.CreateDefaultContext()
+        desired, in_contact = np.zeros((n, 3)), np.zeros(n)
+        desired[row], in_contact[[row, row + 1]] = [1.0, 0.2, -0.3], 1.0
+        controller.get_desired_forces_input_port().FixValue(context, desired.ravel())
+        controller.get_observed_forces_input_port().FixValue(context, np.zeros(3 * n))
+        controller.get_in_contact_input_port().FixValue(context, in_contact)
+        controller.get_plant_state_input_port().FixValue(context, x)
+        steps.append(controller.joint_step(context))
+    assert np.max(np.abs(steps[0])) > 1e-3
+    np.testing.assert_allclose(steps[1], steps[0], atol=1e-15)
+
+
+# --- the first Eval answers as after one update ---------------------------------------
+
+def _first_eval_then_update(system, context, ports):
+    """The ports' values at the first Eval, then after one forced update (a clone) and
+    after one periodic update (the context): all three are the same."""
+    first = [np.array(port.Eval(context)) for port in ports]
+    forced = context.Clone()
+    system.ExecuteForcedEvents(forced)
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    assert system.updated(forced) and system.updated(context)
+    for port, value in zip(ports, first):
+        np.testing.assert_array_equal(value, port.Eval(forced))
+        np.testing.assert_array_equal(value, port.Eval(context))
+    return first
+
+
+def test_the_estimator_and_planner_answer_their_first_eval_as_after_one_update():
+    """A fresh context, the inputs fixed, no update yet: the estimate (not zero), OK (not
+    TOO_FEW_CONTACTS), the plan (not NOT_PLANNED); then the state, the same."""
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"),
+                               object_params=OBJECT)
+    context = estimator.CreateDefaultContext()
+    fix_contacts(estimator, context)
+    assert not estimator.updated(context)
+    forces, status, saturated, missing, observable = _first_eval_then_update(
+        estimator, context, [estimator.GetOutputPort(name) for name in (
+            "estimated_forces_W", "status", "saturated_fingers", "missing_fingers",
+            "observable_W")])
+    np.testing.assert_allclose(forces.reshape(-1, 3)[:3],
+                               estimate_forces(grasp_in_world(), READINGS[:3]), atol=1e-12)
+    assert status[0] == Status.OK
+    np.testing.assert_array_equal(missing, [0, 0, 0, 1])  # the ring does not touch
+    np.testing.assert_array_equal(saturated, 0.0)
+    assert round(np.trace(observable.reshape(12, 12))) == 3
+    planner = ForcePlanner(params=ForcePlannerParams(), object_params=OBJECT)
+    context = planner.CreateDefaultContext()
+    fix_contacts(planner, context, with_readings=False)
+    desired, margin, status = _first_eval_then_update(planner, context, [
+        planner.get_desired_forces_output_port(), planner.get_margin_output_port(),
+        planner.get_status_output_port()])
+    plan = plan_forces(grasp_in_world())
+    np.testing.assert_allclose(desired.reshape(-1, 3)[:3], plan.forces, atol=1e-12)
+    assert status[0] == Status.OK and margin[0] == pytest.approx(plan.min_margin)
+    # Once updated, the outputs read the state: a changed input shows at the next update.
+    planner.get_in_contact_input_port().FixValue(context, [1.0, 0, 0, 0])
+    assert planner.get_status_output_port().Eval(context)[0] == Status.OK
+    context.SetDiscreteState(planner.EvalUniquePeriodicDiscreteUpdate(context))
+    assert planner.get_status_output_port().Eval(context)[0] == Status.TOO_FEW_CONTACTS
+
+
+def test_the_controller_answers_its_first_eval_as_after_one_update(hand_plant):
+    """The index's force error, no update yet: hand_desired_state is the measured hand
+    positions plus the step, hand_actuation the feed-forward, as one update gives them."""
+    x, J = _flexed_index(hand_plant)
+    controller = AdmittanceController(hand_plant, params=AdmittanceParams(error="full"))
+    context = controller.CreateDefaultContext()
+    desired = np.zeros(12)
+    desired[3:6] = [1.0, 0.2, -0.3]
+    controller.get_desired_forces_input_port().FixValue(context, desired)
+    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+    controller.get_plant_state_input_port().FixValue(context, x)
+    state, actuation = _first_eval_then_update(controller, context, [
+        controller.get_hand_desired_state_output_port(),
+        controller.get_hand_actuation_output_port()])
+    hand = hand_plant.GetModelInstanceByName("allegro_hand")
+    q = hand_plant.GetPositionsFromArray(hand, x[:hand_plant.num_positions()])
+    step = J.T @ desired[3:6] / AdmittanceParams().stiffness
+    np.testing.assert_allclose(state[:16], q + step, atol=1e-12)
+    np.testing.assert_allclose(actuation, J.T @ desired[3:6], atol=1e-12)
+    assert np.max(np.abs(step)) > 1e-3
+
+
+# --- AddGeodexControl -----------------------------------------------------------------
+
+def _control_diagram(**kwargs):
+    """AddGeodexControl around the fixed hand over the table with a free sphere far from
+    it (tests/test_closed_loop.py's plant): (builder, plant, systems), not built."""
+    import test_closed_loop as rig
+    from geodex_drake.station.control import AddGeodexControl
+    from geodex_drake.systems.tactile_sensor import TactileSensorParams
+    builder = DiagramBuilder()
+    plant = rig.make_plant(builder, (0.7, 0.5, 0.5), weld=False)
+    systems = AddGeodexControl(
+        builder, plant, object_body=plant.GetBodyByName("sphere"),
+        object_params=ObjectParams(mass=0.082), tactile=TactileSensorParams(),
+        estimator=ForceEstimatorParams(), planner=ForcePlannerParams(),
+        admittance=AdmittanceParams(), scene_graph=builder.GetSubsystemByName("scene_graph"),
+        **kwargs)
+    return builder, plant, systems
+
+
+def test_add_geodex_control_gives_every_system_the_hand_s_fingers():
+    """The Allegro's layout without the ring finger: every system's ports are sized 3, the
+    grasp (thumb, index) among them; gravity compensation is added only when asked."""
+    layout = _hand_layout(THREE)
+    builder, plant, systems = _control_diagram(layout=layout, fingers=["index", "thumb"],
+                                               gravity_compensation=True)
+    sizes = {(name, port.get_name()): port.size()
+             for name, system in systems.named().items() if name != "gravity_compensation"
+             for port in [system.get_input_port(i) for i in range(system.num_input_ports())]
+             + [system.get_output_port(i) for i in range(system.num_output_ports())]}
+    per_finger = {"finger_forces": 3, "in_contact": 3, "saturated": 3, "missing_fingers": 3,
+                  "saturated_fingers": 3, "contact_points_W": 9, "contact_normals_W": 9,
+                  "estimated_forces_W": 9, "desired_forces_W": 9, "observed_forces_W": 9,
+                  "prior_forces_W": 9, "taxel_forces": 3 * layout.num_taxels,
+                  "observable_W": 81, "true_contact_forces_W": 9, "true_finger_forces": 3}
+    checked = {key: size for key, size in sizes.items() if key[1] in per_finger}
+    assert len({name for name, _ in checked}) == 5  # sensor, 2 estimators, planner, controller
+    assert checked == {key: per_finger[key[1]] for key in checked}
+    gravity = systems.gravity_compensation
+    assert gravity is not None and gravity.get_name() == "gravity_compensation"
+    assert builder.IsConnectedOrExported(plant.get_actuation_input_port())
+    builder.Build()  # every connection's sizes agree
+    builder, plant, systems = _control_diagram()
+    assert systems.gravity_compensation is None
+    assert not builder.IsConnectedOrExported(plant.get_actuation_input_port())
+    assert systems.force_planner.get_desired_forces_output_port().size() == 12
+    with pytest.raises(ValueError, match=r"fingers must be distinct names from .* got "
+                                         r"\['ring'\]"):
+        _control_diagram(layout=layout, fingers=["ring"])
+    with pytest.raises(ValueError, match="gravity_compensation must be True or False"):
+        _control_diagram(gravity_compensation="yes")
+
+
+def test_the_controller_starts_at_the_hand_positions_set_after_the_build():
+    """The grasp set after the diagram is built, and after SetRandomContext (which resets
+    every state to its default): at Simulator.Initialize the controller's q_d is the
+    plant's measured hand positions, not the default positions of the plant at its
+    construction. The negative control: a start set with SetDesiredPositions is kept."""
+    from pydrake.common import RandomGenerator
+    from pydrake.systems.analysis import Simulator
+    builder, plant, systems = _control_diagram()
+    diagram = builder.Build()
+    controller = systems.admittance_controller
+    hand = plant.GetModelInstanceByName("allegro_hand")
+    default = plant.GetPositions(plant.CreateDefaultContext(), hand)
+    grasp = default + np.linspace(0.1, 0.4, 16)
+    for explicit in (None, grasp - 0.05):
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        diagram.SetRandomContext(context, RandomGenerator(0))
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(context), hand, grasp)
+        controller_context = controller.GetMyMutableContextFromRoot(context)
+        if explicit is not None:
+            controller.SetDesiredPositions(controller_context, explicit)
+        simulator.Initialize()
+        expected = grasp if explicit is None else explicit
+        state = controller.get_hand_desired_state_output_port().Eval(controller_context)
+        np.testing.assert_allclose(state, np.r_[expected, np.zeros(16)], atol=1e-12)
+        np.testing.assert_allclose(controller.desired_positions(controller_context), expected,
+                                   atol=1e-12)
+        assert np.max(np.abs(expected - default)) >= 0.05  # not the stale default

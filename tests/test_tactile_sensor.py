@@ -389,7 +389,8 @@ def test_a_saturated_fingertip_is_flagged_and_the_estimator_says_so(hydroelastic
         np.testing.assert_array_equal(flags, 0.0)
         assert reading == pytest.approx(truth, rel=0.25)
     # A pinch of a sphere across y (thumb at -y, index at +y), the index reading this one.
-    estimator = ForceEstimator(params=ForceEstimatorParams(), fingers=["thumb", "index"],
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"),
+                               fingers=["thumb", "index"],
                                object_params=ObjectParams(mass=0.082, finger_friction=0.8))
     estimator_context = estimator.CreateDefaultContext()
     points = np.zeros((K, 3))
@@ -613,11 +614,26 @@ def test_bad_faulty_fingertip_params_raise_naming_the_field(hydroelastic, field,
         TactileSensorModel(hydroelastic.plant, params=params)
 
 
+def test_the_params_take_any_hand_s_finger_names_and_the_sensor_checks_them(hydroelastic):
+    """check() takes a finger name of any hand (a five-fingered hand's "pinky"); the sensor,
+    which knows its hand_fingers, refuses it when its hand has no such finger."""
+    params = TactileSensorParams(unresponsive_taxel_fraction={"pinky": 0.5},
+                                 finger_saturation={"pinky": 2.0})
+    params.check()
+    assert params.unresponsive_count("pinky", 42) == 21
+    assert params.unresponsive_count("pinky", 10) == 5
+    with pytest.raises(ValueError, match=r"num_taxels must be an integer in \[1, "):
+        params.unresponsive_count("pinky", 0)
+    with pytest.raises(ValueError, match=r"finger_saturation names 'pinky', not a finger of "
+                                         r"this sensor"):
+        TactileSensorModel(hydroelastic.plant, params=params)
+
+
 def test_a_faulty_fingertip_must_be_one_of_the_sensors(hydroelastic):
     with pytest.raises(ValueError, match=r"finger_saturation names 'thumb', not a finger of "
                                          r"this sensor \('index',\)"):
         TactileSensorModel(hydroelastic.plant, params=TactileSensorParams(
-            finger_saturation={"thumb": 2.0}), fingers=("index",))
+            finger_saturation={"thumb": 2.0}), hand_fingers=("index",))
 
 
 def test_the_saturating_preset_saturates_the_thumb_below_its_wrench_plan():
@@ -626,7 +642,8 @@ def test_the_saturating_preset_saturates_the_thumb_below_its_wrench_plan():
     params.check()
     assert params.finger_bias_range == SENSOR_PRESETS["paper"]["finger_bias_range"]
     assert params.finger_saturation == {"thumb": 2.0}
-    assert params.unresponsive_count("thumb") == 4 and params.unresponsive_count("index") == 0
+    assert params.unresponsive_count("thumb", N) == 4
+    assert params.unresponsive_count("index", N) == 0
     assert params.finger_saturation["thumb"] > 1.5  # above the wrench plan's minimum force
 
 
@@ -661,20 +678,35 @@ def test_ports_by_name_sizes_and_no_feedthrough(hydroelastic):
     for name, (port, size) in outputs.items():
         assert sensor.GetOutputPort(name).get_index() == port.get_index()
         assert port.size() == size
-    assert not sensor.HasAnyDirectFeedthrough()
+    # Before the first update the outputs give what it would (UpdatedOutputs): they depend
+    # on the inputs.
+    assert sensor.HasAnyDirectFeedthrough()
     event = sensor.GetUniquePeriodicDiscreteUpdateAttribute()
     assert (event.period_sec(), event.offset_sec()) == (0.01, 0.0)
     assert geodex_drake.TactileSensorModel is TactileSensorModel
     assert geodex_drake.TactileSensorParams is TactileSensorParams
-    # before the first update: zero forces, fingertip origins and pad normals (never NaN)
-    fresh = sensor.CreateDefaultContext()
-    normals = sensor.get_contact_normals_output_port().Eval(fresh).reshape(K, 3)
-    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
-    assert not sensor.get_taxel_forces_output_port().Eval(fresh).any()
+
+
+def test_the_first_eval_answers_as_after_one_update(hydroelastic):
+    """A fresh context, the inputs fixed: every output's first Eval is what one update
+    gives (the pressed index reads its load), not the state's placeholder (zero forces);
+    after the update the outputs read the state."""
+    sensor, context = hydroelastic.sensor(TactileSensorParams())
+    first = {name: np.array(sensor.GetOutputPort(name).Eval(context)) for name in (
+        "taxel_forces", "finger_forces", "contact_points_W", "contact_normals_W",
+        "in_contact", "saturated", "true_contact_forces_W", "true_finger_forces")}
+    assert first["finger_forces"][INDEX] > 1.0 and first["in_contact"][INDEX] == 1.0
+    forced = context.Clone()
+    sensor.ExecuteForcedEvents(forced)  # one update, as the periodic one
+    context.SetDiscreteState(sensor.EvalUniquePeriodicDiscreteUpdate(context))
+    assert sensor.updated(forced) and sensor.updated(context)
+    for name, value in first.items():
+        np.testing.assert_array_equal(value, sensor.GetOutputPort(name).Eval(forced))
+        np.testing.assert_array_equal(value, sensor.GetOutputPort(name).Eval(context))
 
 
 def test_a_subset_of_fingers(hydroelastic):
-    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(), fingers=("index",))
+    sensor, context = hydroelastic.sensor(TactileSensorParams.ideal(), hand_fingers=("index",))
     assert sensor.get_taxel_forces_output_port().size() == N
     _step(sensor, context)
     assert sensor.get_finger_forces_output_port().Eval(context)[0] > 1.0
@@ -722,9 +754,8 @@ def test_bad_params_raise_naming_the_field(hydroelastic, field, value):
     ("scale_to_solver_force", 0, r"scale_to_solver_force must be true or false, got 0$"),
     ("finger_taxel_saturation", {"ring": 0.0},
      r"finger_taxel_saturation\.ring \[N\] must be finite and > 0, got 0\.0$"),
-    ("unresponsive_taxel_fraction", {"pinky": 0.1},
-     r"unresponsive_taxel_fraction names 'pinky', not a finger; fingers: thumb, index, "
-     r"middle, ring$")])
+    ("unresponsive_taxel_fraction", {"": 0.1},
+     r"unresponsive_taxel_fraction names '', not a finger name \(a non-empty string\)$")])
 def test_params_check_says_the_field_its_unit_and_what_is_supported(field, value, message):
     """check() alone, no plant: each helper of geodex_drake.geometry.checks it uses, on
     fields the model's tests above leave out, the message with the field's unit."""
@@ -746,11 +777,12 @@ def test_bad_layout_fingers_or_plant_raise(hydroelastic):
     layout = TaxelLayout.load()
     short = dc.replace(layout, positions=layout.positions[:41], normals=layout.normals[:41],
                        patch_areas=layout.patch_areas[:41], regions=layout.regions[:41])
-    with pytest.raises(ValueError, match="41 taxels"):
-        TactileSensorModel(hydroelastic.plant, params=TactileSensorParams(), layout=short)
+    with pytest.raises(ValueError, match=r"normals must be \(41, 3\)"):
+        TactileSensorModel(hydroelastic.plant, params=TactileSensorParams(),
+                           layout=dc.replace(short, normals=layout.normals))
     with pytest.raises(ValueError, match="pinky"):
         TactileSensorModel(hydroelastic.plant, params=TactileSensorParams(),
-                           fingers=("index", "pinky"))
+                           hand_fingers=("index", "pinky"))
     with pytest.raises(ValueError, match="finalized"):
         TactileSensorModel(MultibodyPlant(0.001), params=TactileSensorParams())
     empty = MultibodyPlant(0.001)

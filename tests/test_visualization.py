@@ -141,7 +141,7 @@ def test_force_visualizer_draws_the_fixed_inputs(hand_plant):
     plant = hand_plant
     meshcat = RecordingMeshcat()
     params = ForceVisualizerParams(publish_period=0.02, force_scale=0.02)
-    dut = ForceVisualizer(meshcat, plant, params=params, grasp_fingers=["thumb", "index"])
+    dut = ForceVisualizer(meshcat, plant, params=params, fingers=["thumb", "index"])
     context = dut.CreateDefaultContext()
     layout = TaxelLayout.load()
     points = np.zeros((4, 3))
@@ -233,7 +233,7 @@ def test_taxels_under_the_depth_test_when_asked(hand_plant):
     """The negative control of the lit taxels drawn on top: with taxels_on_top False the
     spheres are drawn as any other geometry (hidden where they press on the object)."""
     meshcat = RecordingMeshcat()
-    dut = ForceVisualizer(meshcat, hand_plant, grasp_fingers=["thumb"],
+    dut = ForceVisualizer(meshcat, hand_plant, fingers=["thumb"],
                           params=ForceVisualizerParams(taxels_on_top=False))
     context = dut.CreateDefaultContext()
     for port in (dut.get_desired_forces_input_port(), dut.get_estimated_forces_input_port(),
@@ -319,9 +319,29 @@ def test_the_wrench_grasp_is_looked_at_from_its_contact_side(wrench_station):
 
 
 def test_force_visualizer_rejects_fingers_outside_the_sensor(hand_plant):
-    with pytest.raises(ValueError, match="grasp_fingers"):
-        ForceVisualizer(RecordingMeshcat(), hand_plant, sensor_fingers=["thumb", "index"],
-                        grasp_fingers=["ring"])
+    with pytest.raises(ValueError, match=r"fingers must be distinct names from \('thumb', "
+                                         r"'index'\), got \['ring'\]"):
+        ForceVisualizer(RecordingMeshcat(), hand_plant, hand_fingers=["thumb", "index"],
+                        fingers=["ring"])
+
+
+@pytest.mark.parametrize("hand_fingers", [("thumb", "index", "middle"),
+                                          ("thumb", "index", "middle", "ring", "palm")])
+def test_force_visualizer_ports_are_sized_by_the_hand_fingers(hand_plant, hand_fingers):
+    """Three fingers (the Allegro's without the ring) and five fingertips (a fifth body of
+    the Allegro, its palm, standing in for one): every per-finger port has one slot each."""
+    layout = TaxelLayout.load()
+    frames = {f: layout.fingertip_frames.get(f, "palm_link") for f in hand_fingers}
+    dut = ForceVisualizer(RecordingMeshcat(), hand_plant, layout=layout.with_fingertips(frames),
+                          num_extrinsic=2)
+    n = len(hand_fingers)
+    for port, size in ((dut.get_desired_forces_input_port(), 3 * (n + 2)),
+                       (dut.get_estimated_forces_input_port(), 3 * (n + 2)),
+                       (dut.get_raw_forces_input_port(), 3 * (n + 2)),
+                       (dut.get_true_contact_forces_input_port(), 3 * n),
+                       (dut.get_contact_points_input_port(), 3 * n),
+                       (dut.get_taxel_forces_input_port(), layout.num_taxels * n)):
+        assert port.size() == size
 
 
 def _paths_in(html):

@@ -9,8 +9,9 @@ from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.geometry.checks import boolean, choice, positive, real
 from geodex_drake.geometry.estimation import sensed_normal_projector
-from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
-from geodex_drake.systems.common import HandJoints, check_fingers, refuse_unused
+from geodex_drake.models.taxels import TaxelLayout
+from geodex_drake.systems.common import (HandJoints, UpdatedOutputs, finger_indices,
+                                         hand_and_grasp_fingers, refuse_unused)
 
 
 LAWS = ("jacobian_transpose", "damped_least_squares")
@@ -71,7 +72,7 @@ class AdmittanceParams:
                       f"law {self.law!r} does not use it", names=unused)
 
 
-class AdmittanceController(LeafSystem):
+class AdmittanceController(UpdatedOutputs, LeafSystem):
     """dq = K^-1 J(q)^T e, e = P (f_des - f_obs), integrated in discrete state into the
     hand's desired joint positions, for the hand's low-level PD; with feedforward, the
     joint torques J(q)^T f_des too.
@@ -94,7 +95,13 @@ class AdmittanceController(LeafSystem):
     on the estimate's tangential parts turns the object in the hand as the full error
     does, so those two are kept for comparison only (docs/notes/closed_loop.md).
 
-    fingers: the fingers of the grasp, driven by force error. force_feedback False is the
+    hand_fingers: the hand's sensed fingers, in port order (default: the layout's,
+    layout.fingers; the packaged layout's are models.taxels.FINGERS), n of them; every
+    per-finger port has one slot per hand finger. fingers: the fingers of the grasp,
+    driven by force error (default: all of hand_fingers). layout: the TaxelLayout whose
+    fingertip_frames name each finger's fingertip frame (default TaxelLayout.load()),
+    looked up in hand_model_instance (default the plant's models.robot.HAND).
+    force_feedback False is the
     control condition (feedback "none"): the controller acts on no force error, closes
     no finger and outputs no feed-forward torque, so the hand holds its desired
     positions and follows hand_reference_state; the params are kept as given (the same
@@ -114,21 +121,21 @@ class AdmittanceController(LeafSystem):
         - hand_desired_state
         - hand_actuation
 
-    desired_forces_W, observed_forces_W: (4*3 + ...,) forces ON the object at each finger
-        in W [N] (the planner's and the estimator's outputs; entries after the four
-        fingers, the extrinsic contacts, are ignored). The observed force is the estimate,
-        or the raw readings for the baseline.
-    in_contact: (4,) 1 where the finger touches.
+    desired_forces_W, observed_forces_W: (3 n,) forces ON the object at each finger in W
+        [N] (the finger part of the planner's and the estimator's outputs, without the
+        extrinsic contacts). The observed force is the estimate, or the raw readings for
+        the baseline.
+    in_contact: (n,) 1 where the finger touches.
     plant_state: the plant's full state [q; v] (plant.get_state_output_port()); the
         Jacobians need the arm's configuration as well as the hand's.
     hand_reference_state: (2 n_hand,) [q_ref; v_ref], a planned motion of the hand's
         joints (e.g. the fingers' part of a pivot) [rad, rad/s]; optional. When
         connected, each update also moves q_d by v_ref * period, and v_d = v_ref.
-    observable_W: (12 * 12,) row-major, the projector onto what the fed-back force can
+    observable_W: (3 n * 3 n,) row-major, the projector onto what the fed-back force can
         show (ForceEstimator.observable_W of the estimator fed back; for the raw readings,
         each normal's): P itself for "observable", its sensed-normal part for "normal".
         Not used with "full".
-    contact_normals_W: (4 * 3,) the sensed unit normals (tactile_sensor.contact_normals_W),
+    contact_normals_W: (3 n,) the sensed unit normals (tactile_sensor.contact_normals_W),
         for "normal".
     hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
         plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
@@ -143,31 +150,40 @@ class AdmittanceController(LeafSystem):
     radius (12 mm) from the contact, and the moment it leaves out is the PD's and the
     force loop's to carry. A force error e (the finger should push harder along e) moves
     the fingertip along J J^T e / K. Each update is rate limited, then q_d is
-    clamped to the joint limits. The state q_d starts at the plant's default hand
-    positions; set it with SetDesiredPositions. This system keeps a scratch plant
-    context for the Jacobians, so it supports only one context at a time.
+    clamped to the joint limits.
+
+    q_d starts at the plant's measured hand positions (plant_state): at the Simulator's
+    initialization (an initialization event), or at the first update of a context that
+    was not initialized, so the grasp may be set in the plant's context, in its default
+    positions or after SetRandomContext, in any order; SetDesiredPositions sets another
+    start (kept by the initialization). Before the first update the outputs give what
+    that update would (UpdatedOutputs). This system keeps a scratch plant context for the
+    Jacobians, so it supports only one context at a time.
     """
 
-    def __init__(self, plant, *, params: AdmittanceParams, fingers=FINGERS,
-                 hand_model_instance=None, fingertip_frames: dict | None = None,
+    def __init__(self, plant, *, params: AdmittanceParams, fingers=None, hand_fingers=None,
+                 layout: TaxelLayout | None = None, hand_model_instance=None,
                  force_feedback: bool = True):
         super().__init__()
         params.check()
         self._params = dc.replace(params)
-        self._fingers = check_fingers(fingers, name="fingers")
+        layout = TaxelLayout.load() if layout is None else layout
+        if not isinstance(layout, TaxelLayout):
+            raise ValueError(f"layout must be a TaxelLayout, got {type(layout).__name__}")
+        hand_fingers, self._fingers = hand_and_grasp_fingers(
+            layout.fingers if hand_fingers is None else hand_fingers, fingers)
         self._force_feedback = boolean("force_feedback", force_feedback)
         self._plant = plant
         joints = HandJoints(plant, hand_model_instance)
-        frames = fingertip_frames or FINGERTIP_FRAMES
-        self._finger_indices = [FINGERS.index(f) for f in self._fingers]
-        self._frames = [plant.GetFrameByName(frames[f], joints.instance)
+        self._finger_indices = finger_indices(self._fingers, hand_fingers)
+        self._frames = [plant.GetFrameByName(layout.frame_name(f), joints.instance)
                         for f in self._fingers]
         self._q_indices, self._v_indices = joints.q_indices, joints.v_indices
         self._lower, self._upper = joints.lower, joints.upper
         self._scratch_plant_context = plant.CreateDefaultContext()
         default_q = plant.GetPositions(self._scratch_plant_context)[self._q_indices]
         n_hand = len(joints)
-        n = len(FINGERS)
+        n = self._num_fingers = len(hand_fingers)
 
         self._desired_forces = self.DeclareVectorInputPort("desired_forces_W", 3 * n)
         self._observed_forces = self.DeclareVectorInputPort("observed_forces_W", 3 * n)
@@ -178,12 +194,16 @@ class AdmittanceController(LeafSystem):
         self._observable = self.DeclareVectorInputPort("observable_W", (3 * n) ** 2)
         self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
         self._n_hand = n_hand
-        # The state is the desired state [q_d; v_d] (v_d = 0 without a reference).
+        # The state is the desired state [q_d; v_d] (v_d = 0 without a reference); q_d
+        # holds the plant's default positions until it starts (_started 1: the measured
+        # positions, or SetDesiredPositions').
         self._desired_state = self.DeclareDiscreteState(np.r_[default_q, np.zeros(n_hand)])
         self._actuation_state = self.DeclareDiscreteState(n_hand)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
-        self._output = self.DeclareStateOutputPort("hand_desired_state", self._desired_state)
-        self._actuation = self.DeclareStateOutputPort("hand_actuation", self._actuation_state)
+        self._started = self.DeclareDiscreteState(1)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self._declare_update(self._params.period, self._update)
+        self._output = self._declare_state_output("hand_desired_state", self._desired_state)
+        self._actuation = self._declare_state_output("hand_actuation", self._actuation_state)
 
     # Port getters.
     def get_desired_forces_input_port(self): return self._desired_forces
@@ -207,16 +227,28 @@ class AdmittanceController(LeafSystem):
         return self._force_feedback
 
     def SetDesiredPositions(self, context, q_d) -> None:
-        """Sets the state q_d (the hand's joint positions in actuator order) [rad]."""
+        """Sets the state q_d (the hand's joint positions in actuator order) [rad], the
+        start the next update integrates from (the initialization keeps it)."""
         q_d = np.asarray(q_d, dtype=float)
         if q_d.shape != self._lower.shape:
             raise ValueError(f"q_d must have {len(self._lower)} entries, got shape {q_d.shape}")
         context.get_mutable_discrete_state(self._desired_state).SetFromVector(
             np.r_[q_d, np.zeros(self._n_hand)])
+        context.get_mutable_discrete_state(self._started).SetFromVector([1.0])
 
     def desired_positions(self, context) -> np.ndarray:
-        """The state q_d [rad], in actuator order."""
-        return context.get_discrete_state(self._desired_state).value()[:self._n_hand].copy()
+        """The q_d the next update integrates from [rad], in actuator order: the state once
+        the controller has started (initialized, updated or SetDesiredPositions), before
+        that the plant's measured hand positions (plant_state)."""
+        if context.get_discrete_state(self._started).GetAtIndex(0) > 0.5:
+            return context.get_discrete_state(self._desired_state).value()[:self._n_hand].copy()
+        return np.asarray(self._plant_state.Eval(context))[self._q_indices]
+
+    def _initialize(self, context, discrete_state):
+        """q_d from the measured hand positions, unless SetDesiredPositions set it."""
+        discrete_state.get_mutable_vector(self._desired_state).SetFromVector(
+            np.r_[self.desired_positions(context), np.zeros(self._n_hand)])
+        discrete_state.get_mutable_vector(self._started).SetFromVector([1.0])
 
     def joint_step(self, context) -> np.ndarray:
         """The joint step of the control law (K^-1 J^T e by default) for the inputs now,
@@ -238,7 +270,7 @@ class AdmittanceController(LeafSystem):
                 raise RuntimeError(f"AdmittanceController: error {self._params.error!r} needs "
                                    f"the observable_W input (ForceEstimator.observable_W; "
                                    f"error 'full' does not)")
-            n = len(FINGERS)
+            n = self._num_fingers
             P = np.reshape(self._observable.Eval(context), (3 * n, 3 * n))
             if self._params.error == "normal":
                 if not self._normals.HasValue(context):
@@ -295,3 +327,4 @@ class AdmittanceController(LeafSystem):
         discrete_state.get_mutable_vector(self._desired_state).SetFromVector(np.r_[q_d, v_d])
         discrete_state.get_mutable_vector(self._actuation_state).SetFromVector(
             tau if self._params.feedforward else np.zeros_like(tau))
+        discrete_state.get_mutable_vector(self._started).SetFromVector([1.0])

@@ -1,10 +1,12 @@
-"""What the GeoDEx LeafSystems share: the object's parameters, finger order,
-status codes, the feedback signals, and turning port values into a geometry ContactSet.
+"""What the GeoDEx LeafSystems share: the object's parameters, the hand's fingers,
+status codes, the feedback signals, outputs that answer before the first update, and
+turning port values into a geometry ContactSet.
 
-Port conventions (all systems): vectors stacked per finger in the order of
-`FINGERS` (thumb, index, middle, ring), then the extrinsic contacts; positions
-and forces in the world frame W [m, N]; a force is the force applied ON the
-object; a normal points INTO the object.
+Port conventions (all systems): vectors stacked per finger in the order of the hand's
+fingers, `hand_fingers` (default models.taxels.FINGERS: thumb, index, middle, ring), then
+the extrinsic contacts; positions and forces in the world frame W [m, N]; a force is the
+force applied ON the object; a normal points INTO the object. A system with a grasp
+takes its `fingers` too, a subset of hand_fingers (default: all of them).
 """
 
 
@@ -14,11 +16,12 @@ import enum
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
+from pydrake.systems.framework import ValueProducer
 
 from geodex_drake.geometry import ContactSet
 from geodex_drake.geometry.checks import positive, real, vector
 from geodex_drake.models.robot import HAND
-from geodex_drake.models.taxels import FINGERS, check_fingers  # noqa: F401 (the systems use it)
+from geodex_drake.models.taxels import FINGERS, check_fingers
 
 # The force fed back to the admittance controller: the estimator's output, the raw
 # readings along the measured normals (a ForceEstimator with method "raw"), or none (the
@@ -104,11 +107,39 @@ def refuse_unused(prefix: str, params, reference, reason: str, names=None) -> No
                              f"unset ({default!r})")
 
 
-def touching_fingers(in_contact, fingers) -> np.ndarray:
-    """Indices (into FINGERS) of the fingers that are used and touch."""
-    used = [FINGERS.index(f) for f in fingers]
+def check_hand_fingers(hand_fingers, *, name: str = "hand_fingers") -> tuple[str, ...]:
+    """``hand_fingers``, the hand's sensed fingers in port order: one or more distinct
+    non-empty names, as a tuple; else a ValueError naming the argument and its value."""
+    try:
+        given = () if isinstance(hand_fingers, str) else tuple(hand_fingers)
+    except TypeError:  # not iterable
+        given = ()
+    if (not given or any(not isinstance(f, str) or not f for f in given)
+            or len(set(given)) != len(given)):
+        raise ValueError(f"{name} must be one or more distinct finger names (the hand's "
+                         f"sensed fingers, in port order), got {hand_fingers!r}")
+    return given
+
+
+def hand_and_grasp_fingers(hand_fingers, fingers) -> tuple[tuple, tuple]:
+    """(hand_fingers, fingers) checked: the hand's fingers (default FINGERS) and the
+    grasp's, a subset of them in their order (None: all of them)."""
+    hand_fingers = check_hand_fingers(FINGERS if hand_fingers is None else hand_fingers)
+    if fingers is None:
+        return hand_fingers, hand_fingers
+    return hand_fingers, check_fingers(fingers, name="fingers", known=hand_fingers)
+
+
+def finger_indices(fingers, hand_fingers) -> np.ndarray:
+    """The rows of `fingers` in the hand's ports (indices into hand_fingers)."""
+    return np.array([hand_fingers.index(f) for f in fingers], dtype=int)
+
+
+def touching_fingers(in_contact, fingers, hand_fingers) -> np.ndarray:
+    """Indices (into hand_fingers) of the fingers of `fingers` that touch (in_contact,
+    one flag per hand finger, > 0.5)."""
     flags = np.asarray(in_contact) > 0.5
-    return np.array([i for i in used if flags[i]], dtype=int)
+    return np.array([i for i in finger_indices(fingers, hand_fingers) if flags[i]], dtype=int)
 
 
 def make_contact_set(*, finger_indices, points_W, normals_W, extrinsic_points_W,
@@ -130,16 +161,16 @@ def make_contact_set(*, finger_indices, points_W, normals_W, extrinsic_points_W,
         gravity=object_params.gravity, torque_tolerance=object_params.torque_tolerance)
 
 
-def scatter_forces(forces, finger_indices, num_extrinsic: int) -> np.ndarray:
+def scatter_forces(forces, finger_indices, num_extrinsic: int, num_fingers: int) -> np.ndarray:
     """Forces of the touching fingers, then of the extrinsic contacts if given
-    ((k, 3) or (k + num_extrinsic, 3)), placed in the full output vector (4 fingers,
-    then the extrinsic contacts; zero elsewhere)."""
-    out = np.zeros((len(FINGERS) + num_extrinsic, 3))
+    ((k, 3) or (k + num_extrinsic, 3)), placed in the full output vector (num_fingers
+    hand fingers, then the extrinsic contacts; zero elsewhere)."""
+    out = np.zeros((num_fingers + num_extrinsic, 3))
     forces = np.reshape(forces, (-1, 3))
     k = len(finger_indices)
     out[finger_indices] = forces[:k]
     if len(forces) > k:
-        out[len(FINGERS):] = forces[k:]
+        out[num_fingers:] = forces[k:]
     return out.ravel()
 
 
@@ -151,8 +182,10 @@ class ContactInputs:
     _points = _normals = _in_contact = _X_WO = None
     _extrinsic_points = _extrinsic_normals = None
 
-    def _declare_contact_inputs(self, num_extrinsic: int) -> None:
-        n = len(FINGERS)
+    def _declare_contact_inputs(self, num_extrinsic: int, hand_fingers) -> None:
+        """Declares the contact inputs, sized by hand_fingers (a checked tuple)."""
+        self._hand_fingers = hand_fingers
+        n = len(hand_fingers)
         self._num_extrinsic = num_extrinsic
         self._points = self.DeclareVectorInputPort("contact_points_W", 3 * n)
         self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
@@ -174,7 +207,7 @@ class ContactInputs:
 
     def _read_contacts(self, context, fingers) -> tuple[np.ndarray, dict]:
         """(the touching fingers' indices, make_contact_set's contact arguments)."""
-        touching = touching_fingers(self._in_contact.Eval(context), fingers)
+        touching = touching_fingers(self._in_contact.Eval(context), fingers, self._hand_fingers)
         extrinsic = self._num_extrinsic > 0
         return touching, dict(
             points_W=np.asarray(self._points.Eval(context)),
@@ -183,3 +216,63 @@ class ContactInputs:
             extrinsic_normals_W=(self._extrinsic_normals.Eval(context) if extrinsic
                                  else np.zeros(0)),
             X_WO=self._X_WO.Eval(context))
+
+
+class UpdatedOutputs:
+    """A LeafSystem mix-in: outputs that read the discrete state its periodic update
+    writes and, before that update has run, the state one update would give from the
+    inputs now.
+
+    Why: a sampled system's state holds placeholders until its first update (zero forces,
+    a TOO_FEW_CONTACTS status, the default context's poses). A system used alone on a
+    fresh context (inputs fixed, then Eval), or read inside a Diagram during
+    Simulator.Initialize by another system's initialization (before any periodic update
+    at t = 0), would answer with them. So its first Eval answers as after one update;
+    once it has updated, an output copies the state (the update is not recomputed per
+    Eval). The outputs therefore depend on the inputs: Drake sees direct feedthrough
+    (a loop of such systems through the plant needs the plant's sampled output ports,
+    MultibodyPlantConfig.use_sampled_output_ports, the default).
+
+    The update is a forced event too: system.ExecuteForcedEvents(context) performs one.
+    """
+
+    def _declare_update(self, period: float, update) -> None:
+        """Declares `update(context, discrete_state)` as the periodic (every `period` [s],
+        from t = 0) and forced discrete update, the state flag that it has run, and the
+        cache of the first update. Call it after declaring the state groups, before the
+        outputs."""
+        self._updated_flag = self.DeclareDiscreteState(1)
+
+        def run(context, discrete_state):
+            update(context, discrete_state)
+            discrete_state.get_mutable_vector(self._updated_flag).SetAtIndex(0, 1.0)
+
+        def first(context, value):
+            discrete_state = context.get_discrete_state().Clone()
+            run(context, discrete_state)
+            value.set_value(discrete_state)
+
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=0.0, update=run)
+        self.DeclareForcedDiscreteUpdateEvent(run)
+        self._first_update = self.DeclareCacheEntry(
+            "the first update", ValueProducer(allocate=lambda: AbstractValue.Make(object()),
+                                              calc=first),
+            prerequisites_of_calc={self.all_sources_ticket()})
+
+    def updated(self, context) -> bool:
+        """True once the periodic (or a forced) update has run in this context."""
+        return context.get_discrete_state(self._updated_flag).GetAtIndex(0) > 0.5
+
+    def _held(self, context, index) -> np.ndarray:
+        """The discrete state group `index`: as held, or, before the first update, as one
+        update would make it from the inputs now."""
+        if self.updated(context):
+            return context.get_discrete_state(index).value()
+        return self._first_update.Eval(context).get_vector(index).value()
+
+    def _declare_state_output(self, name: str, index):
+        """An output port that reads the state group `index` (see the class)."""
+        size = self.AllocateDiscreteVariables().get_vector(index).size()
+        return self.DeclareVectorOutputPort(
+            name, size, lambda context, output: output.SetFromVector(self._held(context, index)),
+            prerequisites_of_calc={self.all_sources_ticket()})

@@ -6,10 +6,11 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES
+from geodex_drake.models.taxels import TaxelLayout
 from geodex_drake.sensing import effort_contact_force, understated_readings
 from geodex_drake.geometry.checks import boolean, positive, real
-from geodex_drake.systems.common import HandJoints, check_fingers
+from geodex_drake.systems.common import (HandJoints, UpdatedOutputs, finger_indices,
+                                         hand_and_grasp_fingers)
 
 
 @dc.dataclass
@@ -40,7 +41,7 @@ class EffortCheckParams:
             positive(f"EffortCheckParams.{name}", getattr(self, name))
 
 
-class EffortCheck(LeafSystem):
+class EffortCheck(UpdatedOutputs, LeafSystem):
     """Which fingertip readings are lower bounds of their normal force: those the sensor
     flags as saturated, and those more than params.margin below the normal force the
     finger's joint effort implies (sensing.effort: J^T f = tau by least squares over the
@@ -65,45 +66,57 @@ class EffortCheck(LeafSystem):
         - effort_normal_forces
         - in_contact
 
+    The per-finger ports have one slot per finger of hand_fingers (the hand's sensed
+    fingers in port order, n of them; default the layout's, layout.fingers: the packaged
+    layout's are models.taxels.FINGERS); `fingers` (default: all of hand_fingers) are the
+    grasp's, the ones checked. The fingertip frames are the layout's fingertip_frames
+    (default TaxelLayout.load()), in hand_model_instance (default the plant's
+    models.robot.HAND).
+
     plant_state: the plant's [q; v] (plant.get_state_output_port()), for the Jacobians
         and gravity.
     hand_actuation: (n_hand,) the torques the hand's actuators apply, PD included
         (plant.get_net_actuation_output_port(hand)), in actuator order [N*m]; on hardware,
         the commanded torques.
-    finger_forces: (4,) the fingertips' normal-force readings [N].
-    contact_normals_W: (4 * 3,) the sensed unit normals, into the object (the pad normal
+    finger_forces: (n,) the fingertips' normal-force readings [N].
+    contact_normals_W: (3 n,) the sensed unit normals, into the object (the pad normal
         where the fingertip reads nothing: TactileSensorModel.contact_normals_W).
-    in_contact: (4,) 1 where the fingertip reads a contact (the sensor's).
-    saturated: (4,) the sensor's saturation flags (TactileSensorModel.saturated);
+    in_contact: (n,) 1 where the fingertip reads a contact (the sensor's).
+    saturated: (n,) the sensor's saturation flags (TactileSensorModel.saturated);
         optional, unconnected none.
-    lower_bound_fingers: (4,) 1 for a grasp finger that touches (`in_contact` below) and is
+    lower_bound_fingers: (n,) 1 for a grasp finger that touches (`in_contact` below) and is
         saturated or understated, else 0: the ForceEstimator's `saturated` input.
-    understated: (4,) 1 for a grasp finger whose reading is more than margin below its
+    understated: (n,) 1 for a grasp finger whose reading is more than margin below its
         effort's normal force.
-    effort_normal_forces: (4,) n_i . f_i of the effort's force along the sensed normal [N];
+    effort_normal_forces: (n,) n_i . f_i of the effort's force along the sensed normal [N];
         0 where it is not determined (not in the grasp, fewer than three free joints).
-    in_contact: (4,) the sensor's in_contact, and 1 for an understated grasp finger (a
+    in_contact: (n,) the sensor's in_contact, and 1 for an understated grasp finger (a
         blind contact): the station gives it to the estimators, the planner and the
         controller in place of the sensor's. A blind fingertip's contact point is the
         sensor's, its frame's origin (the skin's radius, 12 mm, inside the true contact).
 
     The fingertip point is the fingertip frame's origin (the feed-forward's, at most the
     skin's radius from the contact). The effort's part (understated, effort_normal_forces)
-    is held in discrete state, updated every period; lower_bound_fingers and in_contact
-    combine it with the sensor's in_contact and saturated inputs as they are, so the
-    sensor's own flags pass without delay. This system keeps a scratch plant context, so
+    is held in discrete state, updated every period (before the first update, what that
+    update would give: UpdatedOutputs); lower_bound_fingers and in_contact combine it with
+    the sensor's in_contact and saturated inputs as they are, so the sensor's own flags
+    pass without delay. This system keeps a scratch plant context, so
     it supports one context at a time.
     """
 
-    def __init__(self, plant, *, params: EffortCheckParams, fingers=FINGERS,
-                 hand_model_instance=None):
+    def __init__(self, plant, *, params: EffortCheckParams, fingers=None, hand_fingers=None,
+                 layout: TaxelLayout | None = None, hand_model_instance=None):
         super().__init__()
         params.check()
         self._params = dc.replace(params)
-        self._fingers = check_fingers(fingers, name="fingers")
+        layout = TaxelLayout.load() if layout is None else layout
+        if not isinstance(layout, TaxelLayout):
+            raise ValueError(f"layout must be a TaxelLayout, got {type(layout).__name__}")
+        self._hand_fingers, self._fingers = hand_and_grasp_fingers(
+            layout.fingers if hand_fingers is None else hand_fingers, fingers)
         self._plant = plant
         joints = self._joints = HandJoints(plant, hand_model_instance)
-        self._frames = {f: plant.GetFrameByName(FINGERTIP_FRAMES[f], joints.instance)
+        self._frames = {f: plant.GetFrameByName(layout.frame_name(f), joints.instance)
                         for f in self._fingers}
         # Each finger's own joints (their place in actuator order): those that move its
         # fingertip, from the kinematic tree.
@@ -114,7 +127,7 @@ class EffortCheck(LeafSystem):
                 k for k, index in enumerate(joints.joint_indices)
                 if tip in plant.GetBodiesKinematicallyAffectedBy([index])])
         self._context = plant.CreateDefaultContext()
-        n = len(FINGERS)
+        n = len(self._hand_fingers)
         self._plant_state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities())
         self._actuation = self.DeclareVectorInputPort("hand_actuation", len(joints))
@@ -124,17 +137,16 @@ class EffortCheck(LeafSystem):
         self._saturated = self.DeclareVectorInputPort("saturated", n)
         # The state: [understated; effort normal forces], what the effort says.
         self._state = self.DeclareDiscreteState(2 * n)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
-        self._grasp = np.isin(np.arange(n), [FINGERS.index(f) for f in self._fingers])
-        held = {self.xd_ticket()}  # the effort's part reads the state alone
-        for name, calc, prerequisites in (
-                ("lower_bound_fingers", lambda c: self._flags(c, self._held(c))[0], None),
-                ("understated", lambda c: self._held(c), held),
-                ("effort_normal_forces", lambda c: self._held(c, effort=True), held),
-                ("in_contact", lambda c: self._flags(c, self._held(c))[1], None)):
+        self._declare_update(self._params.period, self._update)
+        self._grasp = np.isin(np.arange(n), finger_indices(self._fingers, self._hand_fingers))
+        for name, calc in (
+                ("lower_bound_fingers", lambda c: self._flags(c, self._effort_part(c))[0]),
+                ("understated", lambda c: self._effort_part(c)),
+                ("effort_normal_forces", lambda c: self._effort_part(c, effort=True)),
+                ("in_contact", lambda c: self._flags(c, self._effort_part(c))[1])):
             self.DeclareVectorOutputPort(
                 name, n, lambda context, output, calc=calc: output.SetFromVector(calc(context)),
-                **({} if prerequisites is None else {"prerequisites_of_calc": prerequisites}))
+                prerequisites_of_calc={self.all_sources_ticket()})
 
     def get_plant_state_input_port(self): return self._plant_state
     def get_hand_actuation_input_port(self): return self._actuation
@@ -150,15 +162,15 @@ class EffortCheck(LeafSystem):
 
     def check(self, context) -> tuple:
         """The outputs (lower_bound_fingers, understated, effort_normal_forces, in_contact),
-        (4,) each, from the inputs now (the outputs hold the effort's part from the last
+        (n,) each, from the inputs now (the outputs hold the effort's part from the last
         update, and combine it with the sensor's inputs as they are)."""
         understated, effort = self._effort(context)
         lower, touching = self._flags(context, understated)
         return lower, understated, effort, touching
 
     def _effort(self, context):
-        """(understated, effort normal forces) (4,) each from the inputs now."""
-        n = len(FINGERS)
+        """(understated, effort normal forces) (n,) each from the inputs now."""
+        n = len(self._hand_fingers)
         plant, scratch = self._plant, self._context
         plant.SetPositionsAndVelocities(scratch, self._plant_state.Eval(context))
         tau = (np.asarray(self._actuation.Eval(context))
@@ -172,9 +184,9 @@ class EffortCheck(LeafSystem):
         world = plant.world_frame()
         for i in np.flatnonzero(self._grasp):
             J = plant.CalcJacobianTranslationalVelocity(
-                scratch, JacobianWrtVariable.kV, self._frames[FINGERS[i]], np.zeros(3),
-                world, world)[:, self._joints.v_indices]
-            joints = self._finger_joints[FINGERS[i]]
+                scratch, JacobianWrtVariable.kV, self._frames[self._hand_fingers[i]],
+                np.zeros(3), world, world)[:, self._joints.v_indices]
+            joints = self._finger_joints[self._hand_fingers[i]]
             force = effort_contact_force(J[:, joints], tau[joints], free[joints],
                                          min_singular_value=self._params.min_singular_value)
             if force is not None:
@@ -182,15 +194,16 @@ class EffortCheck(LeafSystem):
         understated = understated_readings(readings, effort, known, self._params.margin)
         return understated.astype(float), effort
 
-    def _held(self, context, effort=False) -> np.ndarray:
-        """The state's understated flags (or, with effort, normal forces)."""
-        n = len(FINGERS)
-        value = context.get_discrete_state(self._state).value()
+    def _effort_part(self, context, effort=False) -> np.ndarray:
+        """The state's understated flags (or, with effort, normal forces), as held or as
+        the first update gives them."""
+        n = len(self._hand_fingers)
+        value = self._held(context, self._state)
         return value[n:].copy() if effort else value[:n].copy()
 
     def _flags(self, context, understated) -> tuple[np.ndarray, np.ndarray]:
-        """(lower_bound_fingers, in_contact) (4,) each: the sensor's flags now and these
-        understated ones (4,)."""
+        """(lower_bound_fingers, in_contact) (n,) each: the sensor's flags now and these
+        understated ones (n,)."""
         doubted = np.asarray(understated) > 0.5
         touching = (np.asarray(self._in_contact.Eval(context)) > 0.5) | doubted
         lower = doubted.copy()

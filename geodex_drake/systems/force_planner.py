@@ -4,15 +4,15 @@
 import dataclasses as dc
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.geometry import (OBJECTIVES, ContactUncertainty, DegenerateContactsError,
                                    PlanningError, confidence_scale, plan_forces, plan_trajectory)
 from geodex_drake.geometry.checks import MAX_FORCE_N, choice, integer, positive, real
 from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.planned import PlannedContacts
-from geodex_drake.models.taxels import FINGERS
-from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, check_fingers,
+from geodex_drake.systems.common import (ContactInputs, ObjectParams, Status, UpdatedOutputs,
+                                         finger_indices, hand_and_grasp_fingers,
                                          make_contact_set, refuse_unused, scatter_forces)
 
 SOLVERS = ("geometric", "socp")
@@ -106,7 +106,7 @@ class ForcePlannerParams:
             options = self.planner_options()
             check_planner_arguments(options["min_force"], options["edges"], options["max_force"])
             real("extrinsic_min_force", self.extrinsic_min_force, low=0.0, high=MAX_FORCE_N)
-            confidence_scale(self.confidence, len(FINGERS))
+            confidence_scale(self.confidence, 1)  # checks it (the count scales it only)
         except ValueError as error:
             raise ValueError(f"ForcePlannerParams.{error}") from None
         if self.objective == "max_margin" and self.max_force is None:
@@ -149,7 +149,7 @@ class ForcePlannerParams:
                     extrinsic_min_force=self.extrinsic_min_force)
 
 
-class ForcePlanner(ContactInputs, LeafSystem):
+class ForcePlanner(ContactInputs, UpdatedOutputs, LeafSystem):
     """Plans the contact forces that hold the object robustly to the sensor's error.
 
     .. pydrake_system::
@@ -166,14 +166,16 @@ class ForcePlanner(ContactInputs, LeafSystem):
         - margin
         - status
 
-    Inputs (absent in trajectory mode): as for ForceEstimator; contacts in W [m], normals
-    into the object, X_WO the object's pose (it places the COM).
-    desired_forces_W: (3 (4 + num_extrinsic),) the planned force ON the object at each
+    Inputs (absent in trajectory mode): as for ForceEstimator, one slot per finger of
+    hand_fingers (n of them, default models.taxels.FINGERS), planning for `fingers` (the
+    grasp's, default all of hand_fingers); contacts in W [m], normals into the object,
+    X_WO the object's pose (it places the COM).
+    desired_forces_W: (3 (n + num_extrinsic),) the planned force ON the object at each
         finger (zero for fingers not touching or not in the grasp), then at each extrinsic
         contact, in W [N].
     margin: (1,) the plan's smallest worst-case constraint margin over the trusted
         measurement ellipsoid [N] (>= 0 for a robust plan; the best reachable, < 0, when
-        INFEASIBLE). Never NaN: 0 before the first plan, and the last value while there
+        INFEASIBLE). Never NaN: 0 until a plan, and the last value while there
         is no new one (TOO_FEW_CONTACTS, DEGENERATE; in trajectory mode a failed step
         without a best margin reads 0).
     status: (1,) a `Status`: OK, TOO_FEW_CONTACTS, DEGENERATE, INFEASIBLE or NOT_PLANNED.
@@ -182,11 +184,13 @@ class ForcePlanner(ContactInputs, LeafSystem):
     Trajectory mode (`trajectory` given, for pivoting): the whole force trajectory is
     planned at construction with plan_trajectory, and the outputs follow it in time
     (the step whose time was last reached); there are no inputs.
+
+    Before the first update the outputs give what that update would (UpdatedOutputs).
     """
 
     def __init__(self, *, params: ForcePlannerParams, object_params: ObjectParams,
                  num_extrinsic: int = 0, trajectory: PlannedContacts | None = None,
-                 fingers=FINGERS):
+                 fingers=None, hand_fingers=None):
         super().__init__()
         params.check(trajectory=trajectory is not None)
         object_params.check()
@@ -199,32 +203,30 @@ class ForcePlanner(ContactInputs, LeafSystem):
                              f"{bound:.6g} rad must be < atan(ObjectParams.finger_friction "
                              f"{object_params.finger_friction:g}) = {friction_angle:.6g} rad")
         self._params = dc.replace(params)
-        self._fingers = check_fingers(fingers, name="fingers")
+        self._hand_fingers, self._fingers = hand_and_grasp_fingers(hand_fingers, fingers)
         self._object = dc.replace(object_params)
         self._num_extrinsic = integer("num_extrinsic", num_extrinsic, low=0, high=10 ** 6)
         self._socp = None
         if params.solver == "socp":
             from geodex_drake.socp import SocpPlanner
             self._socp = SocpPlanner("clarabel")
-        n = len(FINGERS)
+        n = len(self._hand_fingers)
         size = 3 * (n + self._num_extrinsic)
 
         desired = self.DeclareDiscreteState(size)
         margin = self.DeclareDiscreteState(1)
-        status = self.DeclareDiscreteState(BasicVector([float(Status.NOT_PLANNED)]))
+        status = self.DeclareDiscreteState([float(Status.NOT_PLANNED)])
         # The contacts of the last plan: touching flags, points, normals, COM.
         self._planned_index = self.DeclareDiscreteState(n + 6 * n + 6 * self._num_extrinsic + 3)
-        self._desired_output = self.DeclareStateOutputPort("desired_forces_W", desired)
-        self._margin_output = self.DeclareStateOutputPort("margin", margin)
-        self._status_output = self.DeclareStateOutputPort("status", status)
-
         if trajectory is not None:
             self._schedule = self._plan_schedule(trajectory)
-            self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0,
-                                                    self._follow_schedule)
-            return
-        self._declare_contact_inputs(self._num_extrinsic)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._replan)
+            self._declare_update(self._params.period, self._follow_schedule)
+        else:
+            self._declare_contact_inputs(self._num_extrinsic, self._hand_fingers)
+            self._declare_update(self._params.period, self._replan)
+        self._desired_output = self._declare_state_output("desired_forces_W", desired)
+        self._margin_output = self._declare_state_output("margin", margin)
+        self._status_output = self._declare_state_output("status", status)
 
     # Port getters (and the contact inputs' from ContactInputs; None in trajectory mode).
     def get_desired_forces_output_port(self): return self._desired_output
@@ -234,7 +236,7 @@ class ForcePlanner(ContactInputs, LeafSystem):
     def _contacts_now(self, context):
         """(touching finger indices, the contact set's key vector, the ContactSet inputs)."""
         touching, inputs = self._read_contacts(context, self._fingers)
-        flags = np.zeros(len(FINGERS))
+        flags = np.zeros(len(self._hand_fingers))
         flags[touching] = 1.0
         com_W = inputs["X_WO"] @ np.asarray(self._object.com, dtype=float)
         key = np.concatenate([flags, inputs["points_W"], inputs["normals_W"],
@@ -245,7 +247,7 @@ class ForcePlanner(ContactInputs, LeafSystem):
         if context.get_discrete_state(2).value()[0] == Status.NOT_PLANNED:
             return True
         last = context.get_discrete_state(self._planned_index).value()
-        n = len(FINGERS)
+        n = len(self._hand_fingers)
         if not np.array_equal(last[:n], key[:n]):
             return True
         moved = np.abs(key - last)
@@ -277,7 +279,7 @@ class ForcePlanner(ContactInputs, LeafSystem):
                 discrete_state.get_mutable_vector(1).SetFromVector([error.best_margin])
             return
         discrete_state.get_mutable_vector(0).SetFromVector(
-            scatter_forces(forces, touching, self._num_extrinsic))
+            scatter_forces(forces, touching, self._num_extrinsic, len(self._hand_fingers)))
         discrete_state.get_mutable_vector(1).SetFromVector([margin])
         status_vector.SetFromVector([float(Status.OK)])
 
@@ -320,8 +322,9 @@ class ForcePlanner(ContactInputs, LeafSystem):
         uncertainty = self._params.contact_uncertainty.for_contacts(steps.is_finger)
         plans = plan_trajectory(steps, objective=self._params.objective, errors="return",
                                 contact_uncertainty=uncertainty, **self._params.planner_options())
-        indices = np.array([FINGERS.index(f) for f in self._fingers])
-        desired = np.zeros((len(times), 3 * (len(FINGERS) + n_e)))
+        indices = finger_indices(self._fingers, self._hand_fingers)
+        n = len(self._hand_fingers)
+        desired = np.zeros((len(times), 3 * (n + n_e)))
         margins = np.zeros(len(times))
         status = np.full(len(times), float(Status.OK))
         for t, plan in enumerate(plans):
@@ -331,7 +334,7 @@ class ForcePlanner(ContactInputs, LeafSystem):
                 desired[t] = desired[t - 1] if t else 0.0
                 margins[t] = getattr(plan, "best_margin", None) or 0.0
                 continue
-            desired[t] = scatter_forces(plan.forces, indices, n_e)
+            desired[t] = scatter_forces(plan.forces, indices, n_e, n)
             margins[t] = plan.min_margin
         return times, desired, margins, status
 

@@ -50,7 +50,8 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem
 
 from geodex_drake.geometry.checks import integer, positive, real
-from geodex_drake.models.taxels import FINGERS, TaxelLayout, check_fingers
+from geodex_drake.models.taxels import TaxelLayout
+from geodex_drake.systems.common import hand_and_grasp_fingers
 
 FORCE_KINDS = ("desired", "estimated", "raw", "true")
 
@@ -151,7 +152,7 @@ class _Mirror:
         self._meshcat = meshcat
         self._values = {}       # (path, property) -> (value, time it was sent)
         self.last_time = None   # time of the previous publish [s]
-        self.levels = None      # (k, 42) the taxel colour levels shown
+        self.levels = None      # (n, N) the taxel colour levels shown
 
     def reset(self):
         self._values.clear()
@@ -207,14 +208,18 @@ class ForceVisualizer(LeafSystem):
         - taxel_forces
         - body_poses
 
-    desired_forces_W, estimated_forces_W, raw_forces_W: (3 (4 + num_extrinsic),) forces ON the
-        object per finger in FINGERS order (thumb, index, middle, ring), then per extrinsic
-        contact (not drawn), in W [N]: the outputs of force_planner, force_estimator and
-        raw_forces.
-    true_contact_forces_W: (3 k,) the net force each of the sensor's k fingertips applies on
-        other bodies, in W [N]; contact_points_W: (3 k,) their centres of pressure in W [m];
-        taxel_forces: (42 k,) the taxel readings [N] (all from tactile_sensor, in its finger
-        order).
+    The per-finger ports have one slot per finger of hand_fingers (the hand's sensed fingers
+    in port order, n of them; default the layout's, layout.fingers), as the tactile sensor's
+    and the GeoDEx systems'; arrows are drawn for `fingers` (the grasp's, default all of
+    hand_fingers), taxels on every fingertip. layout: the taxels and the fingertip bodies
+    (default TaxelLayout.load()), looked up in hand_model_instance when given.
+
+    desired_forces_W, estimated_forces_W, raw_forces_W: (3 (n + num_extrinsic),) forces ON the
+        object per finger, then per extrinsic contact (not drawn), in W [N]: the outputs of
+        force_planner, force_estimator and raw_forces.
+    true_contact_forces_W: (3 n,) the net force each fingertip applies on other bodies, in W
+        [N]; contact_points_W: (3 n,) their centres of pressure in W [m]; taxel_forces:
+        (N n,) the taxel readings [N], N = layout.num_taxels (all from tactile_sensor).
     body_poses: X_WB of every body (plant.get_body_poses_output_port()), which places the
         taxels with the fingertip bodies.
 
@@ -225,30 +230,28 @@ class ForceVisualizer(LeafSystem):
     """
 
     def __init__(self, meshcat, plant, *, params: ForceVisualizerParams | None = None,
-                 sensor_fingers=FINGERS, grasp_fingers=None, num_extrinsic: int = 0,
-                 layout: TaxelLayout | None = None):
+                 hand_fingers=None, fingers=None, num_extrinsic: int = 0,
+                 layout: TaxelLayout | None = None, hand_model_instance=None):
         super().__init__()
         params = ForceVisualizerParams() if params is None else dc.replace(params)
         params.check()
         self._p = params
         self._meshcat = meshcat
         self._prefix = params.prefix.rstrip("/")
-        check_fingers(sensor_fingers, name="sensor_fingers")
-        sensor_fingers = tuple(sensor_fingers)  # the order of the sensor's ports
-        grasp_fingers = (sensor_fingers if grasp_fingers is None
-                         else check_fingers(grasp_fingers, name="grasp_fingers"))
-        if not set(grasp_fingers) <= set(sensor_fingers):
-            raise ValueError(f"grasp_fingers {grasp_fingers} must be among the sensor's "
-                             f"fingers {sensor_fingers}")
-        self._sensor_fingers = sensor_fingers
-        self._grasp_fingers = grasp_fingers
         self._layout = TaxelLayout.load() if layout is None else layout
-        self._body_indices = [int(plant.GetBodyByName(self._layout.frame_name(f)).index())
-                              for f in sensor_fingers]
-        # (finger name, row in the 4-finger force ports, row in the sensor's ports).
-        self._arrows = [(f, FINGERS.index(f), sensor_fingers.index(f)) for f in grasp_fingers]
-        k = len(sensor_fingers)
-        size = 3 * (len(FINGERS) + int(num_extrinsic))
+        if not isinstance(self._layout, TaxelLayout):
+            raise ValueError(f"layout must be a TaxelLayout, got {type(self._layout).__name__}")
+        hand_fingers, fingers = hand_and_grasp_fingers(
+            self._layout.fingers if hand_fingers is None else hand_fingers, fingers)
+        self._hand_fingers = hand_fingers
+        extra = () if hand_model_instance is None else (hand_model_instance,)
+        self._body_indices = [
+            int(plant.GetBodyByName(self._layout.frame_name(f), *extra).index())
+            for f in hand_fingers]
+        # (finger name, its row in the per-finger ports).
+        self._arrows = [(f, hand_fingers.index(f)) for f in fingers]
+        k = len(hand_fingers)
+        size = 3 * (k + int(num_extrinsic))
         self._desired = self.DeclareVectorInputPort("desired_forces_W", size)
         self._estimated = self.DeclareVectorInputPort("estimated_forces_W", size)
         self._raw = self.DeclareVectorInputPort("raw_forces_W", size)
@@ -289,7 +292,7 @@ class ForceVisualizer(LeafSystem):
         self._mirror.reset()
         meshcat.Delete(self._prefix)
         time = context.get_time()
-        for finger, _, _ in self._arrows:
+        for finger, _ in self._arrows:
             for kind in FORCE_KINDS:
                 style, path = ARROW_STYLES[kind], self.arrow_path(finger, kind)
                 rgba = Rgba(*style.rgba)
@@ -325,7 +328,7 @@ class ForceVisualizer(LeafSystem):
         idle.mutable_xyzs()[:] = p_FT.T
         spheres = [Sphere(p.taxel_radius * (0.75 + 0.5 * level / p.taxel_levels))
                    for level in range(1, p.taxel_levels + 1)]
-        for finger in self._sensor_fingers:
+        for finger in self._hand_fingers:
             meshcat.SetObject(f"{self._prefix}/taxels/{finger}/idle", idle,
                               point_size=0.8 * p.taxel_radius, rgba=Rgba(*TAXEL_IDLE_RGBA))
             for j, p_FTj in enumerate(p_FT):
@@ -339,7 +342,7 @@ class ForceVisualizer(LeafSystem):
                         meshcat.SetProperty(f"{path}/<object>", "renderOrder",
                                             float(TAXEL_RENDER_ORDER))
                     self._mirror.visible(path, False, time)
-        self._mirror.levels = np.zeros((len(self._sensor_fingers), self._layout.num_taxels),
+        self._mirror.levels = np.zeros((len(self._hand_fingers), self._layout.num_taxels),
                                        dtype=int)
         self._draw(context)
 
@@ -353,20 +356,20 @@ class ForceVisualizer(LeafSystem):
             "raw": np.reshape(self._raw.Eval(context), (-1, 3)),
         }
         true = np.reshape(self._true.Eval(context), (-1, 3))
-        for finger, row, sensor_row in self._arrows:
+        for finger, row in self._arrows:
             for kind in FORCE_KINDS:
-                f = true[sensor_row] if kind == "true" else forces[kind][row]
+                f = true[row] if kind == "true" else forces[kind][row]
                 self._draw_arrow(self.arrow_path(finger, kind), ARROW_STYLES[kind],
-                                 points[sensor_row], f, time)
+                                 points[row], f, time)
 
         poses = self._body_poses.Eval(context)
-        for finger, index in zip(self._sensor_fingers, self._body_indices):
+        for finger, index in zip(self._hand_fingers, self._body_indices):
             mirror.transform(f"{self._prefix}/taxels/{finger}", poses[index], time,
                              tolerance=5e-5)
         levels = taxel_color_levels(np.reshape(self._taxels.Eval(context), mirror.levels.shape),
                              max_force=p.max_taxel_force, levels=p.taxel_levels)
         for i, j in zip(*np.nonzero(levels != mirror.levels)):
-            finger = self._sensor_fingers[i]
+            finger = self._hand_fingers[i]
             old, new = mirror.levels[i, j], levels[i, j]
             if old:
                 mirror.visible(self.taxel_path(finger, j, old), False, time)

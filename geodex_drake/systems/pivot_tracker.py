@@ -7,10 +7,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from geodex_drake.models.taxels import FINGERS
 from geodex_drake.geometry.pivot import PivotReference, turning_forces
 from geodex_drake.geometry.checks import positive, real
-from geodex_drake.systems.common import check_fingers, refuse_unused, touching_fingers
+from geodex_drake.systems.common import (UpdatedOutputs, hand_and_grasp_fingers, refuse_unused,
+                                         touching_fingers)
 
 
 @dc.dataclass
@@ -45,7 +45,7 @@ class PivotTrackingParams:
                           "the tracker is off (gain and damping 0)")
 
 
-class PivotTracker(LeafSystem):
+class PivotTracker(UpdatedOutputs, LeafSystem):
     """Adds to the planned forces the finger forces that turn the object toward its
     reference angle: the plan holds the object in equilibrium at the reference, and says
     nothing of where the object is; this closes the loop on the angle (the object's pose,
@@ -76,18 +76,24 @@ class PivotTracker(LeafSystem):
         - desired_forces_W
         - correction_W
 
-    desired_forces_W (input): (3 (4 + E),) the planned forces ON the object in W [N],
+    The per-finger ports have one slot per finger of hand_fingers (the hand's sensed
+    fingers in port order, n of them; default models.taxels.FINGERS); `fingers` (the
+    grasp's, default all of hand_fingers) are the ones that turn the object.
+
+    desired_forces_W (input): (3 (n + E),) the planned forces ON the object in W [N],
         fingers first (ForcePlanner.desired_forces_W).
     X_WO: abstract RigidTransform, the object's pose (BodyPoseSelector).
-    contact_points_W: (4 * 3,) the fingers' contact points in W [m] (the tactile sensor's).
-    contact_normals_W: (4 * 3,) the fingers' unit contact normals in W, into the object.
-    in_contact: (4,) 1 where a finger touches.
+    contact_points_W: (3 n,) the fingers' contact points in W [m] (the tactile sensor's).
+    contact_normals_W: (3 n,) the fingers' unit contact normals in W, into the object.
+    in_contact: (n,) 1 where a finger touches.
     desired_forces_W (output): the input with the correction added at the fingers [N].
-    correction_W: (4 * 3,) the correction at each finger in W [N], held between updates.
+    correction_W: (3 n,) the correction at each finger in W [N], held between updates
+        (before the first update, what that update would give: UpdatedOutputs).
     """
 
     def __init__(self, *, pivot: PivotReference, X_WO0: RigidTransform, params: PivotTrackingParams,
-                 fingers, num_extrinsic: int = 0, min_force: float = 0.0):
+                 fingers=None, num_extrinsic: int = 0, min_force: float = 0.0,
+                 hand_fingers=None):
         super().__init__()
         params.check()
         self._min_force = real("min_force", min_force, low=0.0)
@@ -95,8 +101,9 @@ class PivotTracker(LeafSystem):
         self._R_WO0 = X_WO0.rotation().matrix()
         self._p_OP = np.asarray(pivot.point_O, dtype=float)
         self._axis = pivot.unit_axis_W
-        self._fingers = check_fingers(fingers, name="fingers")
-        n, size = len(FINGERS), 3 * (len(FINGERS) + int(num_extrinsic))
+        self._hand_fingers, self._fingers = hand_and_grasp_fingers(hand_fingers, fingers)
+        n = len(self._hand_fingers)
+        size = 3 * (n + int(num_extrinsic))
         self._desired = self.DeclareVectorInputPort("desired_forces_W", size)
         self._pose = self.DeclareAbstractInputPort("X_WO", AbstractValue.Make(RigidTransform()))
         self._points = self.DeclareVectorInputPort("contact_points_W", 3 * n)
@@ -104,12 +111,11 @@ class PivotTracker(LeafSystem):
         self._in_contact = self.DeclareVectorInputPort("in_contact", n)
         correction = self._correction = self.DeclareDiscreteState(3 * n)
         self._angle = self.DeclareDiscreteState(2)  # [theta (rad), 1 once measured]
-        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+        self._declare_update(params.period, self._update)
         self._output = self.DeclareVectorOutputPort("desired_forces_W", size, self._calc,
                                                     prerequisites_of_calc={
-                                                        self.xd_ticket(),
-                                                        self._desired.ticket()})
-        self._correction_output = self.DeclareStateOutputPort("correction_W", correction)
+                                                        self.all_sources_ticket()})
+        self._correction_output = self._declare_state_output("correction_W", correction)
 
     def get_desired_forces_input_port(self): return self._desired
     def get_X_WO_input_port(self): return self._pose
@@ -129,8 +135,9 @@ class PivotTracker(LeafSystem):
         reference = np.radians(self._pivot.angle([t, t + period]))
         torque = (self._params.gain * (reference[0] - theta)
                   + self._params.damping * ((reference[1] - reference[0]) / period - omega))
-        correction = np.zeros((len(FINGERS), 3))
-        touching = touching_fingers(self._in_contact.Eval(context), self._fingers)
+        correction = np.zeros((len(self._hand_fingers), 3))
+        touching = touching_fingers(self._in_contact.Eval(context), self._fingers,
+                                    self._hand_fingers)
         if len(touching) >= 2 and torque != 0.0:
             points = np.reshape(self._points.Eval(context), (-1, 3))[touching]
             try:
@@ -150,5 +157,5 @@ class PivotTracker(LeafSystem):
 
     def _calc(self, context, output):
         forces = np.array(self._desired.Eval(context))
-        forces[:3 * len(FINGERS)] += context.get_discrete_state(self._correction).value()
+        forces[:3 * len(self._hand_fingers)] += self._held(context, self._correction)
         output.SetFromVector(forces)

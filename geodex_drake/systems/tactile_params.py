@@ -7,10 +7,11 @@ checks them without loading Drake. geodex_drake.systems.tactile_sensor exports t
 
 import dataclasses as dc
 
-from geodex_drake.geometry.checks import boolean, interval, positive, real
-from geodex_drake.models.taxels import FINGERS
+from geodex_drake.geometry.checks import boolean, integer, interval, positive, real
 
-TAXELS_PER_FINGER = 42  # the tactile fingertip of paper IV-A
+# The packaged layout's taxels per fingertip (the tactile fingertip of paper IV-A), for the
+# docs; a sensor's count is its layout's (TaxelLayout.num_taxels).
+TAXELS_PER_FINGER = 42
 
 # The unit of each field that must be finite and > 0, named in its error.
 _UNITS = {"period": "s", "saturation": "N", "hysteresis_decay_time": "s",
@@ -59,9 +60,12 @@ class TactileSensorParams:
         fingertip, in place of ``saturation`` where lower (with enable_saturation off, it
         applies alone). {}: none.
     unresponsive_taxel_fraction: finger name -> the fraction in [0, 1] of that fingertip's
-        42 taxels that are dead, reading 0 whatever the load: round(fraction * 42) taxels,
+        N taxels that are dead (N = the layout's taxels per fingertip, 42 in the packaged
+        layout), reading 0 whatever the load: round(fraction * N) taxels,
         chosen by uniform draws once per fingertip from the Context's random source
         (``unresponsive_taxel_draws``, latched like the taxels' parameters). {}: none.
+    The per-finger mappings name fingers of the sensor's hand (TactileSensorModel refuses a
+    name that is not among its hand_fingers); check() checks only their values.
     point_contact_radius: without the geometry_query input (or for a shape the skin
         model does not know), a point contact is spread over the taxels within it [m].
     skin_sample_spacing: with the geometry_query input, a point contact's taxel loads come
@@ -126,15 +130,16 @@ class TactileSensorParams:
 
     def _per_finger(self, name: str, what: str):
         """The items of the mapping field `name` (finger name -> `what`), each finger name
-        checked against FINGERS as it comes."""
+        checked to be a non-empty string as it comes (which fingers the hand has, the
+        sensor checks)."""
         value = getattr(self, name)
         if not isinstance(value, dict):
             raise ValueError(f"TactileSensorParams.{name} must be a mapping of finger name "
                              f"to {what}, got {value!r}")
         for finger, item in value.items():
-            if finger not in FINGERS:
+            if not isinstance(finger, str) or not finger:
                 raise ValueError(f"TactileSensorParams.{name} names {finger!r}, not a "
-                                 f"finger; fingers: {', '.join(FINGERS)}")
+                                 f"finger name (a non-empty string)")
             yield finger, item
 
     @property
@@ -146,14 +151,11 @@ class TactileSensorParams:
     def uses_finger_bias(self) -> bool:
         return self.finger_bias_range[1] > 0
 
-    def unresponsive_count(self, finger: str) -> int:
-        """How many of the finger's taxels are dead (unresponsive_taxel_fraction)."""
-        return round(self.unresponsive_taxel_fraction.get(finger, 0.0) * TAXELS_PER_FINGER)
-
-    @property
-    def uses_unresponsive_draws(self) -> bool:
-        return any(self.unresponsive_count(finger) > 0
-                   for finger in self.unresponsive_taxel_fraction)
+    def unresponsive_count(self, finger: str, num_taxels: int) -> int:
+        """How many of the finger's num_taxels taxels are dead (unresponsive_taxel_fraction):
+        round(fraction * num_taxels)."""
+        num_taxels = integer("num_taxels", num_taxels, low=1, high=10 ** 6)
+        return round(self.unresponsive_taxel_fraction.get(finger, 0.0) * num_taxels)
 
 
 # Named sensor error levels (Scenario.sensor, `--sensor`; docs/scenarios.md, "Sensor

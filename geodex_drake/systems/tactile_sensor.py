@@ -17,7 +17,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 from pydrake.systems.primitives import RandomSource
 
-from geodex_drake.models.taxels import FINGERS, TaxelLayout, check_fingers
+from geodex_drake.models.taxels import TaxelLayout
 from geodex_drake.sensing.error_model import (
     NUM_DRAWS_PER_TAXEL,
     ErrorModelSettings,
@@ -39,16 +39,18 @@ from geodex_drake.sensing.taxel_forces import (
     spread_point_force_on_taxels,
     taxel_summary,
 )
+from geodex_drake.systems.common import UpdatedOutputs, check_hand_fingers
 from geodex_drake.systems.tactile_params import (  # all three exported from here too
     SENSOR_PRESETS,  # noqa: F401
-    TAXELS_PER_FINGER,
+    TAXELS_PER_FINGER,  # noqa: F401
     TactileSensorParams,
 )
 
 
-class TactileSensorModel(LeafSystem):
-    """Tactile fingertips (42 one-dimensional taxels each, paper IV-A) sampled from a
-    MultibodyPlant's contact results, with the paper's per-taxel error model.
+class TactileSensorModel(UpdatedOutputs, LeafSystem):
+    """Tactile fingertips (the layout's one-dimensional taxels on each, 42 in the packaged
+    layout of paper IV-A) sampled from a MultibodyPlant's contact results, with the paper's
+    per-taxel error model.
 
     .. pydrake_system::
         name: TactileSensorModel
@@ -71,8 +73,10 @@ class TactileSensorModel(LeafSystem):
         - true_contact_forces_W
         - true_finger_forces
 
-    k = len(fingers) fingertips (4 by default, in the order thumb, index, middle, ring), N = 42
-    taxels each; stacked vectors are finger-major (finger 0's 42 taxels, then finger 1's, ...).
+    k = len(hand_fingers) fingertips (the hand's sensed fingers, in port order; default the
+    layout's, layout.fingers: thumb, index, middle, ring for the packaged layout), each the
+    body layout.frame_name(finger) (in model_instance, when given), N = layout.num_taxels
+    taxels each; stacked vectors are finger-major (finger 0's N taxels, then finger 1's, ...).
 
     Inputs:
       contact_results: abstract ContactResults (plant.get_contact_results_output_port()).
@@ -90,14 +94,15 @@ class TactileSensorModel(LeafSystem):
       finger_noise_draws: k standard normal draws (kGaussian) per update; needed with
         finger_noise_std > 0.
       unresponsive_taxel_draws: k N uniform draws (kUniform), (k, N) finger-major, latched at
-        the first update: a fingertip's round(fraction * 42) taxels of the lowest draws are
+        the first update: a fingertip's round(fraction * N) taxels of the lowest draws are
         dead; needed with unresponsive_taxel_fraction.
       AddTactileRandomSources(builder, sensor) connects them to RandomSource systems, so that
       diagram.SetRandomContext(context, RandomGenerator(seed)) seeds a run.
       geometry_query: optional abstract QueryObject (scene_graph.get_query_output_port()):
         the shapes and poses a point contact's skin pressure is computed from (below).
 
-    Outputs (all read the discrete state, updated every ``params.period``; no feedthrough):
+    Outputs (all read the discrete state, updated every ``params.period``; before the first
+    update, what that update would give from the inputs now: UpdatedOutputs):
       taxel_forces: k N taxel readings after the error model [N].
       finger_forces: k raw normal force per fingertip, the sum of its readings [N].
       contact_points_W: 3k centre of pressure per fingertip (reading-weighted mean taxel
@@ -121,9 +126,6 @@ class TactileSensorModel(LeafSystem):
         the other bodies (friction included), in W [N].
       true_finger_forces: k error-free normal force per fingertip, the sum of its ideal taxel
         forces [N].
-    Before the first update (the event at t = 0) the outputs hold the fingertips' poses in the
-    plant's default context and zero forces.
-
     Hysteresis (paper IV-A: "taxels that lose contact ... might output a small value"; IV-C:
     the offset "went down"): a released taxel keeps reading its offset h_i (0-0.2 N drawn),
     decaying linearly to exactly 0 over ``hysteresis_decay_time`` T (1 s), noise on top. So a
@@ -155,26 +157,25 @@ class TactileSensorModel(LeafSystem):
     """
 
     def __init__(self, plant, *, params: TactileSensorParams, layout: TaxelLayout | None = None,
-                 fingers=FINGERS, model_instance=None):
+                 hand_fingers=None, model_instance=None):
         super().__init__()
-        self._keep_checked_arguments(plant, params, layout, fingers)
+        self._keep_checked_arguments(plant, params, layout, hand_fingers)
         self._prepare_error_model()
-        X_WF = self._find_fingertips(plant, model_instance)
+        self._find_fingertips(plant, model_instance)
         # For point contacts with geometry_query: the skin's samples, and each pair of
         # geometries' pressed shape (see _pressed_shape), found on first use.
         self._skin_samples = SkinSamples.of(self._layout, self._p.skin_sample_spacing)
         self._pressed_shapes = {}
         self._declare_inputs()
-        self._declare_state(X_WF)
+        self._declare_state()
+        self._declare_update(self._p.period, self._update)
         self._declare_outputs()
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._p.period, offset_sec=0.0, update=self._update)
         self.set_name("tactile_sensor")
 
     # ---- construction ------------------------------------------------------------------------
-    def _keep_checked_arguments(self, plant, params, layout, fingers) -> None:
+    def _keep_checked_arguments(self, plant, params, layout, hand_fingers) -> None:
         """Checks the constructor's arguments and keeps params (a private copy), the layout
-        and the fingers (in the caller's order: the order of the ports)."""
+        and the hand's fingers (in the caller's order: the order of the ports)."""
         if not isinstance(params, TactileSensorParams):
             raise ValueError(f"params must be a TactileSensorParams, got {type(params).__name__}")
         params.check()
@@ -182,13 +183,13 @@ class TactileSensorModel(LeafSystem):
         layout = TaxelLayout.load() if layout is None else layout
         if not isinstance(layout, TaxelLayout):
             raise ValueError(f"layout must be a TaxelLayout, got {type(layout).__name__}")
-        if layout.num_taxels != TAXELS_PER_FINGER:
-            raise ValueError(f"layout has {layout.num_taxels} taxels per fingertip; the tactile "
-                             f"fingertip has {TAXELS_PER_FINGER}")
         layout.check()
         self._layout = layout
-        check_fingers(fingers)
-        self._fingers = tuple(fingers)
+        self._num_taxels = layout.num_taxels
+        self._fingers = check_hand_fingers(
+            layout.fingers if hand_fingers is None else hand_fingers)
+        for finger in self._fingers:
+            layout.frame_name(finger)  # a ValueError naming a finger the layout lacks
         self._num_fingers = len(self._fingers)
         if not plant.is_finalized():
             raise ValueError("TactileSensorModel needs a finalized MultibodyPlant")
@@ -207,7 +208,7 @@ class TactileSensorModel(LeafSystem):
         taxel_levels = self._p.saturation
         if self._p.finger_taxel_saturation:
             saturation = True
-            levels = np.full((self._num_fingers, TAXELS_PER_FINGER),
+            levels = np.full((self._num_fingers, self._num_taxels),
                              self._p.saturation if self._p.enable_saturation else np.inf)
             for finger, level in self._p.finger_taxel_saturation.items():
                 k = self._fingers.index(finger)
@@ -215,19 +216,19 @@ class TactileSensorModel(LeafSystem):
             taxel_levels = levels
         self._finger_levels = np.array([self._p.finger_saturation.get(finger, np.inf)
                                         for finger in self._fingers], dtype=float)
-        self._unresponsive_counts = np.array([self._p.unresponsive_count(finger)
-                                              for finger in self._fingers])
+        self._unresponsive_counts = np.array([
+            self._p.unresponsive_count(finger, self._num_taxels) for finger in self._fingers])
         self._settings = ErrorModelSettings(
             threshold=self._p.enable_threshold, hysteresis=self._p.enable_hysteresis,
             force_error=self._p.enable_force_error, noise=self._p.enable_noise,
             saturation=saturation, saturation_level=taxel_levels,
             hysteresis_decay_time=self._p.hysteresis_decay_time)
 
-    def _find_fingertips(self, plant, model_instance) -> list:
+    def _find_fingertips(self, plant, model_instance) -> None:
         """Finds each fingertip's body and skin (its collision geometries) in the plant, read
-        once (no plant context is kept); returns the fingertips' poses X_WF in the plant's
-        default context."""
+        once (no plant context is kept)."""
         bodies = []
+        self._model_instance = model_instance
         self._finger_of_geometry = {}
         self._finger_of_body = {}
         for k, finger in enumerate(self._fingers):
@@ -249,13 +250,11 @@ class TactileSensorModel(LeafSystem):
             self._finger_of_body[int(body.index())] = k
             bodies.append(body)
         self._body_indices = [int(body.index()) for body in bodies]
-        default_context = plant.CreateDefaultContext()
-        return [body.EvalPoseInWorld(default_context) for body in bodies]
 
     def _declare_inputs(self) -> None:
         """The input ports, in the order of the class docstring: the plant's contact results
         and body poses, the random draws, the optional geometry query."""
-        kf, n = self._num_fingers, TAXELS_PER_FINGER
+        kf, n = self._num_fingers, self._num_taxels
         self._contact_results_input = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults()))
         self._body_poses_input = self.DeclareAbstractInputPort(
@@ -274,17 +273,14 @@ class TactileSensorModel(LeafSystem):
         self._geometry_query_input = self.DeclareAbstractInputPort(
             "geometry_query", AbstractValue.Make(QueryObject()))
 
-    def _declare_state(self, X_WF) -> None:
-        """The discrete state: what the outputs read (before the first update: the
-        fingertips' poses X_WF and zero forces), the hysteresis residuals and the latched
-        draws."""
-        kf, n = self._num_fingers, TAXELS_PER_FINGER
-        p_WF = np.array([X.translation() for X in X_WF])
-        pad_W = np.array([X.rotation().matrix()[:, 0] for X in X_WF])
+    def _declare_state(self) -> None:
+        """The discrete state: what the outputs read (written by every update), the
+        hysteresis residuals and the latched draws."""
+        kf, n = self._num_fingers, self._num_taxels
         self._taxel_state = self.DeclareDiscreteState(kf * n)
         self._finger_force_state = self.DeclareDiscreteState(kf)
-        self._point_state = self.DeclareDiscreteState(p_WF.reshape(-1))
-        self._normal_state = self.DeclareDiscreteState(pad_W.reshape(-1))
+        self._point_state = self.DeclareDiscreteState(3 * kf)
+        self._normal_state = self.DeclareDiscreteState(3 * kf)
         self._in_contact_state = self.DeclareDiscreteState(kf)
         self._saturated_state = self.DeclareDiscreteState(kf)
         self._true_force_state = self.DeclareDiscreteState(3 * kf)
@@ -296,22 +292,22 @@ class TactileSensorModel(LeafSystem):
         self._latched_state = self.DeclareDiscreteState(1)
 
     def _declare_outputs(self) -> None:
-        """The output ports, each reading its discrete state (no feedthrough)."""
-        self._taxel_forces_output = self.DeclareStateOutputPort(
+        """The output ports, each reading its discrete state (UpdatedOutputs)."""
+        self._taxel_forces_output = self._declare_state_output(
             "taxel_forces", self._taxel_state)
-        self._finger_forces_output = self.DeclareStateOutputPort(
+        self._finger_forces_output = self._declare_state_output(
             "finger_forces", self._finger_force_state)
-        self._contact_points_output = self.DeclareStateOutputPort(
+        self._contact_points_output = self._declare_state_output(
             "contact_points_W", self._point_state)
-        self._contact_normals_output = self.DeclareStateOutputPort(
+        self._contact_normals_output = self._declare_state_output(
             "contact_normals_W", self._normal_state)
-        self._in_contact_output = self.DeclareStateOutputPort(
+        self._in_contact_output = self._declare_state_output(
             "in_contact", self._in_contact_state)
-        self._saturated_output = self.DeclareStateOutputPort(
+        self._saturated_output = self._declare_state_output(
             "saturated", self._saturated_state)
-        self._true_contact_forces_output = self.DeclareStateOutputPort(
+        self._true_contact_forces_output = self._declare_state_output(
             "true_contact_forces_W", self._true_force_state)
-        self._true_finger_forces_output = self.DeclareStateOutputPort(
+        self._true_finger_forces_output = self._declare_state_output(
             "true_finger_forces", self._true_finger_force_state)
 
     # ---- ports -------------------------------------------------------------------------------
@@ -371,33 +367,43 @@ class TactileSensorModel(LeafSystem):
     def layout(self) -> TaxelLayout:
         return self._layout
 
-    def fingers(self) -> tuple:
+    def hand_fingers(self) -> tuple:
+        """The sensed fingers, in port order."""
         return self._fingers
 
+    def model_instance(self):
+        """The model instance the fingertip bodies were looked up in (None: any)."""
+        return self._model_instance
+
+    def uses_unresponsive_draws(self) -> bool:
+        """True when a fingertip has dead taxels (unresponsive_taxel_fraction), so that the
+        unresponsive_taxel_draws input is read."""
+        return bool(self._unresponsive_counts.any())
+
     def taxel_parameters(self, context) -> TaxelErrorParameters:
-        """The per-taxel error characteristics latched in ``context`` (arrays (k, 42) [N]);
+        """The per-taxel error characteristics latched in ``context`` (arrays (k, N) [N]);
         before the first update, those of all-zero draws (each range's low end)."""
         draws = context.get_discrete_state(self._draws_state).value()
         return self._map_draws(draws)
 
     def unresponsive_taxels(self, context) -> np.ndarray:
-        """The dead taxels latched in ``context``, bool (k, 42); none before the first
+        """The dead taxels latched in ``context``, bool (k, N); none before the first
         update or without unresponsive_taxel_fraction."""
         latched = context.get_discrete_state(self._latched_state).value()[0] > 0.5
         draws = context.get_discrete_state(self._unresponsive_draws_state).value()
         dead = self._dead_taxels(draws)
         if dead is None or not latched:
-            return np.zeros((self._num_fingers, TAXELS_PER_FINGER), dtype=bool)
+            return np.zeros((self._num_fingers, self._num_taxels), dtype=bool)
         return dead
 
     def _dead_taxels(self, draws) -> np.ndarray | None:
-        if not self._p.uses_unresponsive_draws:
+        if not self.uses_unresponsive_draws():
             return None
         return unresponsive_taxels(
-            np.reshape(draws, (self._num_fingers, TAXELS_PER_FINGER)), self._unresponsive_counts)
+            np.reshape(draws, (self._num_fingers, self._num_taxels)), self._unresponsive_counts)
 
     def _map_draws(self, draws) -> TaxelErrorParameters:
-        u = np.asarray(draws).reshape(NUM_DRAWS_PER_TAXEL, self._num_fingers, TAXELS_PER_FINGER)
+        u = np.asarray(draws).reshape(NUM_DRAWS_PER_TAXEL, self._num_fingers, self._num_taxels)
         return map_taxel_parameter_draws(
             u, threshold_range=self._p.activation_threshold_range,
             hysteresis_range=self._p.hysteresis_range,
@@ -406,7 +412,7 @@ class TactileSensorModel(LeafSystem):
 
     # ---- update ------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
-        kf, n = self._num_fingers, TAXELS_PER_FINGER
+        kf, n = self._num_fingers, self._num_taxels
         poses = self._body_poses_input.Eval(context)
         X_WF = [poses[i] for i in self._body_indices]
         R_WF = np.array([X.rotation().matrix() for X in X_WF])
@@ -423,7 +429,7 @@ class TactileSensorModel(LeafSystem):
         finger_draws = context.get_discrete_state(self._finger_draws_state).value()
         dead_draws = context.get_discrete_state(self._unresponsive_draws_state).value()
         if (self._p.uses_parameter_draws or self._p.uses_finger_bias
-                or self._p.uses_unresponsive_draws) and not latched:
+                or self.uses_unresponsive_draws()) and not latched:
             if self._p.uses_parameter_draws:
                 draws = self._required_input(self._parameter_draws_input, context)
                 discrete_state.get_mutable_vector(self._draws_state).SetFromVector(
@@ -432,7 +438,7 @@ class TactileSensorModel(LeafSystem):
                 finger_draws = self._required_input(self._finger_bias_draws_input, context)
                 discrete_state.get_mutable_vector(self._finger_draws_state).SetFromVector(
                     np.clip(finger_draws, 0.0, 1.0))
-            if self._p.uses_unresponsive_draws:
+            if self.uses_unresponsive_draws():
                 dead_draws = self._required_input(self._unresponsive_draws_input, context)
                 discrete_state.get_mutable_vector(self._unresponsive_draws_state).SetFromVector(
                     np.clip(dead_draws, 0.0, 1.0))
@@ -499,7 +505,7 @@ class TactileSensorModel(LeafSystem):
         on the other bodies, in W [N], from the contact results (and, for point contacts,
         the shapes of `query`, a QueryObject, if given)."""
         layout, kf = self._layout, self._num_fingers
-        loads = [TaxelLoad.zeros(TAXELS_PER_FINGER) for _ in range(kf)]
+        loads = [TaxelLoad.zeros(self._num_taxels) for _ in range(kf)]
         true_forces_W = np.zeros((kf, 3))
         finger_of_geometry = self._finger_of_geometry
         for i in range(results.num_hydroelastic_contacts()):
@@ -657,7 +663,7 @@ def AddTactileRandomSources(builder, sensor: TactileSensorModel, *,
         builder.Connect(builder.AddNamedSystem(f"{name}_finger_noise_draws", RandomSource(
             RandomDistribution.kGaussian, port.size(), params.period)).get_output_port(0), port)
     # Last, so that every other draw of a seed is the same with dead taxels or without.
-    if params.uses_unresponsive_draws:
+    if sensor.uses_unresponsive_draws():
         port = sensor.get_unresponsive_taxel_draws_input_port()
         builder.Connect(builder.AddNamedSystem(f"{name}_unresponsive_taxel_draws", RandomSource(
             RandomDistribution.kUniform, port.size(), parameter_sampling_interval))
