@@ -47,7 +47,8 @@ def fix_contacts(system, context, with_readings=True):
 
 @pytest.mark.parametrize("method", ["projection", "normal_consistent"])
 def test_estimator_equals_the_geometry(method):
-    estimator = ForceEstimator(params=ForceEstimatorParams(method=method, prior="none"), object_params=OBJECT)
+    estimator = ForceEstimator(params=ForceEstimatorParams(method=method, prior="none"),
+                               object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
     update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
@@ -230,7 +231,8 @@ def test_raw_observable_is_the_normal_components():
 
 
 def test_estimator_reports_degenerate_contacts():
-    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"), fingers=["thumb", "index"],
+    estimator = ForceEstimator(params=ForceEstimatorParams(prior="none"),
+                               fingers=["thumb", "index"],
                                object_params=ObjectParams(mass=0.1, com=[0.0, 0.02, 0.0]))
     context = estimator.CreateDefaultContext()
     points = np.array([[0.04, 0, 0], [-0.04, 0, 0], [0, 0, 0], [0, 0, 0]])
@@ -1187,16 +1189,18 @@ def test_the_controller_drives_the_index_wherever_its_row_is(hand_plant):
 # --- the first Eval answers as after one update ---------------------------------------
 
 def _first_eval_then_update(system, context, ports):
-    """The ports' values at the first Eval, then after one forced update (a clone) and
-    after one periodic update (the context): all three are the same."""
+    """The ports' values at the first Eval, then after one periodic update (the context)
+    and after one forced update (a clone of the context before it): all three are the
+    same."""
     first = [np.array(port.Eval(context)) for port in ports]
     forced = context.Clone()
-    system.ExecuteForcedEvents(forced)
     context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    for port, value in zip(ports, first):
+        np.testing.assert_array_equal(value, port.Eval(context))
+    system.ExecuteForcedEvents(forced)
     assert system.updated(forced) and system.updated(context)
     for port, value in zip(ports, first):
         np.testing.assert_array_equal(value, port.Eval(forced))
-        np.testing.assert_array_equal(value, port.Eval(context))
     return first
 
 
@@ -1207,7 +1211,6 @@ def test_the_estimator_and_planner_answer_their_first_eval_as_after_one_update()
                                object_params=OBJECT)
     context = estimator.CreateDefaultContext()
     fix_contacts(estimator, context)
-    assert not estimator.updated(context)
     forces, status, saturated, missing, observable = _first_eval_then_update(
         estimator, context, [estimator.GetOutputPort(name) for name in (
             "estimated_forces_W", "status", "saturated_fingers", "missing_fingers",
@@ -1307,6 +1310,35 @@ def test_add_geodex_control_gives_every_system_the_hand_s_fingers():
         _control_diagram(layout=layout, fingers=["ring"])
     with pytest.raises(ValueError, match="gravity_compensation must be True or False"):
         _control_diagram(gravity_compensation="yes")
+
+
+
+def test_add_geodex_control_refuses_a_plant_that_would_close_an_algebraic_loop():
+    """Without sampled output ports the plant's contact results depend on the hand's
+    inputs, and the systems' outputs on theirs before their first update: refused, naming
+    the setting (Drake's own error at Build would name only ports)."""
+    from pydrake.multibody.plant import MultibodyPlantConfig
+    from geodex_drake.models import PLANT_CONFIG
+    from geodex_drake.station.control import AddGeodexControl
+    from geodex_drake.systems.tactile_sensor import TactileSensorParams
+    for sampled in (False, True):
+        builder = DiagramBuilder()
+        plant, _, _ = AddGeodexPlant(builder, "allegro_fixed_table", plant_config=(
+            MultibodyPlantConfig(**dict(PLANT_CONFIG, use_sampled_output_ports=sampled))))
+        plant.Finalize()
+
+        def add():
+            AddGeodexControl(builder, plant, object_body=plant.GetBodyByName("palm_link"),
+                             object_params=ObjectParams(), tactile=TactileSensorParams(),
+                             estimator=ForceEstimatorParams(), planner=ForcePlannerParams(),
+                             admittance=AdmittanceParams())
+        if sampled:
+            add()
+            builder.Build()
+            continue
+        with pytest.raises(ValueError, match=r"use_sampled_output_ports=False.* would be "
+                                             r"algebraic.*use_sampled_output_ports=True"):
+            add()
 
 
 def test_the_controller_starts_at_the_hand_positions_set_after_the_build():

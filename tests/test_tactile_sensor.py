@@ -893,3 +893,42 @@ def test_sphere_on_the_pad_reads_on_the_pad_with_the_normal_into_the_sphere(cont
     # force), and the taxels sum to that force's normal component
     assert true_W @ towards_centre > 0.05
     assert taxels.sum() == pytest.approx(true_W @ n_W, rel=0.02)
+
+
+def test_another_system_s_initialization_reads_the_sensor_as_after_its_first_update():
+    """Inside a Diagram: a system whose initialization event reads the sensor's
+    finger_forces (before any periodic update, which comes at t = 0 after
+    Simulator.Initialize) sees the pressed index's reading, the one the sensor's first
+    update then holds, not the state's placeholder zeros."""
+    from pydrake.systems.framework import LeafSystem
+
+    class InitializationProbe(LeafSystem):
+        def __init__(self, size):
+            super().__init__()
+            self.input = self.DeclareVectorInputPort("u", size)
+            self.seen = []
+            self.DeclareInitializationPublishEvent(
+                lambda context: self.seen.append(np.array(self.input.Eval(context))))
+
+    # Unsampled contact results: the plant's sampled ones hold no contact before its
+    # first step.
+    builder, plant, slide, hand, depth = _hand_on_a_slide(depth=0.001, sampled=False)
+    sensor = builder.AddSystem(TactileSensorModel(plant, params=TactileSensorParams.ideal()))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    sensor.get_contact_results_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    probe = builder.AddSystem(InitializationProbe(K))
+    builder.Connect(sensor.get_finger_forces_output_port(), probe.input)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    _set_pose(plant, plant.GetMyMutableContextFromRoot(context), slide, hand, depth)
+    simulator.Initialize()
+    (seen,) = probe.seen
+    assert seen[INDEX] > 1.0
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    assert not sensor.updated(sensor_context)
+    simulator.AdvanceTo(0.5 * sensor.params().period)  # the update at t = 0
+    assert sensor.updated(sensor_context)
+    np.testing.assert_array_equal(seen, sensor.get_finger_forces_output_port().Eval(
+        sensor_context))

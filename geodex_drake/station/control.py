@@ -152,6 +152,7 @@ def AddGeodexControl(builder, plant, *, object_body, object_params: ObjectParams
         raise ValueError(f"gravity_compensation must be True or False, got "
                          f"{gravity_compensation!r}")
     hand = _hand(plant, layout, hand_fingers, fingers, hand_model_instance)
+    _check_no_algebraic_loop(plant, hand.instance)
     extrinsic = _extrinsic_contacts(extrinsic_points_W, extrinsic_normals_W, planned_contacts)
     sensing = _add_sensing(builder, plant, object_body, tactile, scene_graph, effort_check,
                            hand)
@@ -189,6 +190,23 @@ def _hand(plant, layout, hand_fingers, fingers, hand_model_instance) -> _Hand:
     instance = (hand_model_instance if hand_model_instance is not None
                 else plant.GetModelInstanceByName(HAND))
     return _Hand(instance, layout, hand_fingers, fingers)
+
+
+def _check_no_algebraic_loop(plant, hand) -> None:
+    """Refuses a plant whose outputs the systems read depend directly on the inputs the
+    controller drives: the systems' outputs depend on their inputs before their first
+    update (systems.common.UpdatedOutputs), so the loop would be algebraic."""
+    for driven in (plant.get_desired_state_input_port(hand), plant.get_actuation_input_port(hand)):
+        for read in (plant.get_contact_results_output_port(), plant.get_body_poses_output_port(),
+                     plant.get_state_output_port()):
+            if plant.HasDirectFeedthrough(driven.get_index(), read.get_index()):
+                raise ValueError(
+                    f"plant: its {read.get_name()} output depends directly on its "
+                    f"{driven.get_name()} input (use_sampled_output_ports="
+                    f"{plant.has_sampled_output_ports()}): the GeoDEx systems answer from their "
+                    f"inputs before their first update, so the loop plant -> tactile_sensor -> "
+                    f"admittance_controller -> plant would be algebraic; build the plant with "
+                    f"MultibodyPlantConfig.use_sampled_output_ports=True (the default)")
 
 
 def _add_gravity_compensation(builder, plant) -> GravityCompensation:

@@ -28,8 +28,9 @@ class ForceEstimatorParams:
     the baseline). extrinsic_weight: w of "extrinsic_qp" and "saturation_aware".
     prior: what fills in the parts no reading measures (geometry.estimation): "plan",
     the prior_forces_W input (the planned forces; the station connects them; unconnected,
-    the estimator refuses to estimate rather than take zero), or "none", zero (the paper's eq. 5: exact readings of a planned force then give back
-    a different force, pulled toward the least tangential force). period [s]: the update
+    the estimator refuses to estimate rather than take zero), or "none", zero (the
+    paper's eq. 5: exact readings of a planned force then give back a different force,
+    pulled toward the least tangential force). period [s]: the update
     period. extrinsic_weight or prior changed for a method that does not use it is an
     error (docs/design.md, "Unused settings")."""
 
