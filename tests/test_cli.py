@@ -10,6 +10,7 @@ import pytest
 
 from geodex_drake import cli
 from geodex_drake.commands import run as run_command
+from geodex_drake.station.scenario import scenario_names
 
 
 def geodex(*arguments, timeout=300):
@@ -21,9 +22,10 @@ def test_scenarios_lists_each_with_a_line():
     result = geodex("scenarios")
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["wrench_grasp", "sphere_pinch",
-                                                   "cylinder_grasp", "cube_pivot",
-                                                   "screwdriver_pivot"]
+    names = [line.split()[0] for line in lines]
+    assert names == list(scenario_names())  # the packaged file's, in its order
+    assert names[:5] == ["wrench_grasp", "sphere_pinch", "cylinder_grasp", "cube_pivot",
+                         "screwdriver_pivot"]  # the paper's experiments first
     assert lines[0].split(None, 1)[1].startswith("3-finger grasp of a 0.3 kg wrench")
 
 
@@ -46,7 +48,8 @@ def test_run_prints_the_summary_side_by_side_and_writes_json(tmp_path):
     assert [r["feedback"] for r in records] == ["estimated", "raw"]
     for record in records:
         assert {"scenario", "feedback", "seed", "success", "force_error_N",
-                "force_error_true_N", "object_rotation_deg"} <= set(record)
+                "force_error_true_N", "object_rotation_deg", "non_fingertip_contact_N",
+                "q0_sha256"} <= set(record)
         assert record["seed"] == 3 and record["success"] is False  # too short to lift
 
 
@@ -174,8 +177,13 @@ BAD_INPUT = [  # (arguments, what the one error line must name: the flag or key,
     (["bench", "sim", "wrench_grasp", "--duration", "inf"], ["--duration", "'inf'"]),
     (["show-model", "--html", "{tmp}/missing/scene.html"], ["--html", "{tmp}/missing"]),
     (["show-model", "--object", "hammer"], ["--object", "'hammer'"]),
-    (["scenarios", "--file", "{tmp}/none.yaml"], ["--file", "{tmp}/none.yaml"]),
-    (["scenarios", "--file", __file__], [__file__, "is not a scenario file"]),
+    (["scenarios", "--file", "{tmp}/none.yaml"], ["--scenario-file {tmp}/none.yaml: no such"]),
+    (["scenarios", "--scenario-file", __file__], [f"--scenario-file {__file__}",
+                                                 "is not a scenario file"]),
+    (["scenarios", "--scenario-file", "{tmp}"], ["--scenario-file {tmp}: is a folder"]),
+    (RUN + ["--scenario-file", "{tmp}/none.yaml"], ["--scenario-file {tmp}/none.yaml: no such"]),
+    (TRIALS + ["--scenario-file", __file__], [f"--scenario-file {__file__}",
+                                              "is not a scenario file"]),
 ]
 
 
@@ -234,3 +242,32 @@ def test_an_exposed_meshcat_is_said_on_stderr(capsys, tmp_path):
     assert cli.main(["show-model", "--html", str(html), "--meshcat-host", "*"]) == 0
     assert "warning: Meshcat listens on '*' port" in capsys.readouterr().err
     assert html.stat().st_size > 10_000
+
+
+def test_run_and_scenarios_take_a_scenario_file_of_ones_own(tmp_path):
+    import yaml
+
+    from geodex_drake.station.scenario import scenario_file
+    entry = yaml.safe_load(scenario_file().read_text())["sphere_pinch"]
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(yaml.safe_dump({"my_pinch": {**entry, "description": "my own pinch"}}))
+    listed = geodex("scenarios", "--scenario-file", str(mine))
+    assert listed.returncode == 0 and listed.stdout == "my_pinch  my own pinch\n"
+    out = tmp_path / "run.json"
+    ran = geodex("run", "my_pinch", "--scenario-file", str(mine), "--duration", "0.2",
+                 "--quiet", "--json", str(out))
+    assert ran.returncode == 0, ran.stderr
+    assert ran.stdout.startswith("my_pinch:\n")
+    assert "non-fingertip contact [N]" in ran.stdout
+    record = json.loads(out.read_text())
+    assert record["scenario"] == "my_pinch" and record["q0_sha256"]
+    # 0.2 s end before the judged window (hold_start 1 s): measured over nothing, missing.
+    assert record["non_fingertip_contact_N"] is None and record["judged"] is False
+    # The file's scenarios only: the packaged ones are not in it.
+    other = geodex("run", "sphere_pinch", "--scenario-file", str(mine), "--duration", "0.2")
+    assert other.returncode == 2
+    assert "unknown scenario 'sphere_pinch'; known: my_pinch" in other.stderr
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("{}\n")
+    none = geodex("scenarios", "--scenario-file", str(empty))
+    assert none.returncode == 2 and "holds no scenario" in none.stderr

@@ -195,3 +195,27 @@ def test_the_report_traces_the_median_trial_and_the_median_failure(tmp_path, mon
     assert {p.name for p in written} >= {
         "traces_wrench_grasp_estimated.png", "traces_wrench_grasp_estimated_failure.png",
         "traces_wrench_grasp_raw.png", "traces_wrench_grasp_raw_failure.png"}
+
+
+def test_a_scenario_files_trials_are_reported_and_rerun_from_that_file(tmp_path):
+    import pytest
+    import yaml
+
+    from geodex_drake.experiments.report import rerun_trial
+    from geodex_drake.experiments.trials import file_sha256
+    from geodex_drake.station.scenario import scenario_file
+
+    path = tmp_path / "mine.yaml"
+    entry = yaml.safe_load(scenario_file().read_text())["sphere_pinch"]
+    path.write_text(yaml.safe_dump({"my_pinch": entry}))
+    document = {**_document(), "scenario": "my_pinch", "seed": 1,
+                "overrides": {"duration": 0.3}, "scenario_file": str(path),
+                "scenario_file_sha256": file_sha256(path)}
+    (row, _) = table_iii_rows([document])
+    assert row["settings"] == f"scenario_file={path}, duration=0.3"
+    result = rerun_trial(document, {"trial": 0, "feedback": "estimated"})
+    assert result.scenario == "my_pinch" and result.times[-1] == pytest.approx(0.3)
+    assert result.hand_fingers == ("thumb", "index", "middle", "ring")
+    path.write_text(path.read_text().replace("mass: 0.082", "mass: 0.09"))
+    with pytest.raises(ValueError, match="changed since its trials ran"):
+        rerun_trial(document, {"trial": 0, "feedback": "estimated"})

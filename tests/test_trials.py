@@ -2,6 +2,7 @@
 from the JSON file, and the dask backend giving the local backend's metrics."""
 
 import json
+import re
 import shlex
 import signal
 import subprocess
@@ -14,6 +15,7 @@ import pytest
 
 from geodex_drake import cli
 from geodex_drake.experiments import trials
+from geodex_drake.experiments.result import positions_sha256
 from geodex_drake.station.scenario import LoadScenario
 
 # 0.3 s trials, judged from 0.1 s on so that every metric has a value to compare.
@@ -144,8 +146,11 @@ def test_the_command_prints_table_iii_and_writes_the_records(local_run):
     assert lines[1].split()[:3] == ["feedback", "success", "95%"]
     assert [line.split()[0] for line in lines[2:4]] == ["estimated", "raw"]
     # 0.3 s runs end before the wrench's judged window (lift_end 6 s): said, not hidden.
-    assert lines[4:] == ["note: 4 trial(s) ended before the judged window (metrics.lift_end) "
-                         "and count as failures: their success is not judged"]
+    assert lines[4] == ("note: 4 trial(s) ended before the judged window (metrics.lift_end) "
+                        "and count as failures: their success is not judged")
+    # The grasps' identity: one digest of every trial's q0_sha256.
+    assert lines[5:] == [f"grasps: {trials.grasps_digest(document)[:12]} (the digest of every "
+                         f"trial's q0_sha256, by seed; each trial's is in its JSON record)"]
     assert (document["scenario"], document["seed"]) == ("wrench_grasp", 3)
     assert document["overrides"] == SHORT_OVERRIDES
     assert document["command"] == shlex.join([  # for the report
@@ -164,10 +169,14 @@ def test_the_command_prints_table_iii_and_writes_the_records(local_run):
             assert len(record["perturbation"]["contact_offsets_m"]) == 3
             assert "angle_deg" not in record  # not a pivot
     records = _records(document)
-    for trial in (0, 1):  # paired: the same perturbation for both feedback signals
+    for trial in (0, 1):  # paired: the same perturbation and grasp for both feedback signals
         assert (records["estimated", trial]["perturbation"]
                 == records["raw", trial]["perturbation"])
+        assert records["estimated", trial]["q0_sha256"] == records["raw", trial]["q0_sha256"]
+        assert re.fullmatch("[0-9a-f]{64}", records["raw", trial]["q0_sha256"])
     assert records["estimated", 0]["perturbation"] != records["estimated", 1]["perturbation"]
+    # Another perturbation, another grasp.
+    assert records["estimated", 0]["q0_sha256"] != records["estimated", 1]["q0_sha256"]
 
 
 def test_a_rerun_runs_only_the_missing_trials(local_run, tmp_path, monkeypatch):
@@ -329,3 +338,82 @@ def test_the_summary_says_when_trials_ended_before_the_judged_window():
     assert "1/2 (50%)" in summary
     assert "note: 1 trial(s) ended before the judged window" in summary
     assert "note:" not in trials.format_trials_summary(document([judged]))   # all judged: no note
+
+
+def test_the_grasp_identity_ignores_float_noise_and_tells_grasps_apart():
+    q0 = np.array([0.5, -1.9, 2.4, 0.0, 1.2345674999])
+    digest = positions_sha256(q0)
+    assert re.fullmatch("[0-9a-f]{64}", digest)
+    assert positions_sha256(q0 + 1e-12) == digest            # last-bit noise
+    assert positions_sha256(q0 * (1 + 1e-15)) == digest
+    assert positions_sha256(np.where(q0 == 0, -1e-13, q0)) == digest  # -0 is 0
+    assert positions_sha256(q0 + [0, 0, 0, 0, 2e-6]) != digest       # two micro-units
+    assert positions_sha256(q0[::-1]) != digest
+    with pytest.raises(ValueError, match="q must be finite"):
+        positions_sha256([0.0, np.nan])
+    # The summary's digest: by seed, whatever the records' order; a trial not run counts.
+    records = [{"feedback": "estimated", "trial": 0, "seed": 4, "q0_sha256": "a" * 64},
+               {"feedback": "raw", "trial": 0, "seed": 4, "q0_sha256": "a" * 64},
+               {"feedback": "estimated", "trial": 1, "seed": 5, "q0_sha256": None}]
+
+    def document(records):
+        return {"scenario": "wrench_grasp", "feedback": {
+            feedback: {**stats, "records": [r for r in records if r["feedback"] == feedback]}
+            for feedback, stats in trials.summarize(records).items()}}
+
+    assert trials.grasp_identities(document(records)) == {4: ["a" * 64], 5: [None]}
+    digest = trials.grasps_digest(document(records))
+    assert trials.grasps_digest(document(records[::-1])) == digest
+    other = [*records[:2], {**records[2], "q0_sha256": "b" * 64}]
+    assert trials.grasps_digest(document(other)) != digest
+    mixed = [records[0], {**records[1], "q0_sha256": "c" * 64}]
+    summary = trials.format_trials_summary(document(mixed))
+    assert summary.splitlines()[-1] == ("note: seed(s) 4 started from different grasps under "
+                                        "different feedback signals")
+    # Records from before q0_sha256 existed: no grasps line.
+    old = [{k: v for k, v in r.items() if k != "q0_sha256"} for r in records]
+    assert trials.grasps_digest(document(old)) is None
+    assert "grasps:" not in trials.format_trials_summary(document(old))
+
+
+def _my_scenarios(folder, name="my_pinch"):
+    """A scenario file of one's own: the packaged sphere pinch under another name, as
+    plain YAML (the packaged file's anchors resolved)."""
+    import yaml
+
+    from geodex_drake.station.scenario import scenario_file
+    entry = yaml.safe_load(scenario_file().read_text())["sphere_pinch"]
+    path = folder / "my_scenarios.yaml"
+    path.write_text(yaml.safe_dump({name: entry}))
+    return path
+
+
+def test_trials_of_a_scenario_file_run_in_every_worker_and_resume_only_on_it(tmp_path):
+    path = _my_scenarios(tmp_path)
+    out = tmp_path / "trials.json"
+    short = ["--duration", "1.5", "--set", "metrics.convergence_time=1.0",
+             "--set", "metrics.hold_start=0.5", "--set", "metrics.lift_end=1.5"]
+    # A relative path: the document keeps it absolute, for the report and a resumed run.
+    command = [sys.executable, "-m", "geodex_drake", "trials", "my_pinch", "--scenario-file",
+               path.name, "--n", "2", "--feedback", "estimated", "--workers", "2", *short,
+               "--json", str(out), "--quiet"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    document = json.loads(out.read_text())
+    assert document["scenario"] == "my_pinch"
+    assert document["scenario_file"] == str(path.resolve())
+    assert document["scenario_file_sha256"] == trials.file_sha256(path)
+    records = document["feedback"]["estimated"]["records"]
+    assert [r["seed"] for r in records] == [0, 1]
+    assert all(r["success"] and r["q0_sha256"] for r in records), records
+    # A changed file is another run: the JSON file refuses it.
+    path.write_text(path.read_text().replace("mass: 0.082", "mass: 0.09"))
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert again.returncode == 2
+    assert "holds trials of the scenario file as it was before a change" in again.stderr
+    assert "Traceback" not in again.stderr
+    # A missing one is an error naming the option.
+    missing = subprocess.run([*command[:6], str(tmp_path / "none.yaml"), *command[7:]],
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 2
+    assert f"--scenario-file {tmp_path / 'none.yaml'}: no such file" in missing.stderr

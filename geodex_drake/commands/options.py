@@ -1,6 +1,6 @@
 """What several subcommands share: argument types that name the flag and its value on bad
 input (argparse prints "argument --flag: ..."), the output-path checks made before any
-simulation, and the Meshcat host option."""
+simulation, the scenario file option, and the Meshcat host option."""
 
 import argparse
 import logging
@@ -9,7 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from geodex_drake.station.scenario import check_seed
+from geodex_drake.station.scenario import check_seed, scenario_file, scenario_names
 
 
 def positive_float(text: str) -> float:
@@ -65,6 +65,32 @@ def check_output_file(path, flag: str) -> None:
         raise ValueError(f"{flag} {path}: cannot write it ({error.strerror})") from None
     if not existed:
         path.unlink()
+
+
+def add_scenario_file_argument(parser, *aliases: str) -> None:
+    """--scenario-file FILE (and `aliases`): a YAML file of scenarios in the packaged file's
+    format (docs/scenarios.md) to take the scenario from."""
+    parser.add_argument("--scenario-file", *aliases, dest="scenario_file", metavar="FILE",
+                        help=f"a YAML file of scenarios of your own, in the format of the "
+                             f"packaged {scenario_file().name} (docs/scenarios.md; default: "
+                             f"the packaged one)")
+
+
+def scenario_file_of(args) -> str | None:
+    """args.scenario_file, checked before anything runs: None (the packaged scenarios) or
+    the file's absolute path. Raises ValueError naming --scenario-file if it is missing or
+    not a mapping of scenarios in YAML."""
+    if args.scenario_file is None:
+        return None
+    path = Path(args.scenario_file)
+    if not path.is_file():
+        what = "is a folder, not a file" if path.is_dir() else "no such file"
+        raise ValueError(f"--scenario-file {args.scenario_file}: {what}")
+    try:
+        scenario_names(path)
+    except ValueError as error:
+        raise ValueError(f"--scenario-file {args.scenario_file}: {error}") from None
+    return str(path.resolve())
 
 
 def check_output_folder(path, flag: str) -> None:

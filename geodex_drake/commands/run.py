@@ -4,9 +4,10 @@ the recording, the plot and the metrics on request."""
 import json
 from pathlib import Path
 
-from geodex_drake.commands.options import (add_meshcat_host_argument, add_sensor_argument,
-                                           check_output_file, positive_float, seed,
-                                           start_meshcat)
+from geodex_drake.commands.options import (add_meshcat_host_argument,
+                                           add_scenario_file_argument, add_sensor_argument,
+                                           check_output_file, positive_float,
+                                           scenario_file_of, seed, start_meshcat)
 from geodex_drake.experiments.run import RunExperiment
 from geodex_drake.experiments.summary import format_summary
 from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
@@ -17,7 +18,9 @@ _SEVERAL = ("with several --feedback, one file per run, named FILE with _FEEDBAC
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
+    parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`, "
+                                         "with --scenario-file for a file's)")
+    add_scenario_file_argument(parser)
     parser.add_argument("--feedback", nargs="+", choices=FEEDBACK,
                         help="the force fed back to the controller; several run one after "
                              "the other and are summarised side by side")
@@ -54,6 +57,7 @@ def _per_run(path, feedback, several):
 def run(args) -> int:
     if args.meshcat_host is not None and not (args.meshcat or args.html):
         raise ValueError(f"--meshcat-host {args.meshcat_host!r} needs --meshcat or --html")
+    filename = scenario_file_of(args)
     overrides = overrides_from_assignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
@@ -71,7 +75,7 @@ def run(args) -> int:
     for flag, path in outputs:
         if path is not None:
             check_output_file(path, flag)
-    scenarios = [LoadScenario(scenario_name=args.scenario, overrides={
+    scenarios = [LoadScenario(scenario_name=args.scenario, filename=filename, overrides={
         **overrides, **({"feedback": feedback} if feedback else {})}) for feedback in feedbacks]
     results, written = [], []
     for feedback, scenario in zip(feedbacks, scenarios):

@@ -1,19 +1,18 @@
 """``geodex-drake scenarios``: the scenarios, one line each."""
 
-from pathlib import Path
-
-from geodex_drake.station.scenario import scenario_names, scenario_file
+from geodex_drake.commands.options import add_scenario_file_argument, scenario_file_of
+from geodex_drake.station.scenario import scenario_names
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--file", metavar="YAML", help=f"scenario file (default: the packaged "
-                                                      f"{scenario_file().name})")
+    add_scenario_file_argument(parser, "--file")
 
 
 def run(args) -> int:
-    if args.file is not None and not Path(args.file).is_file():
-        raise ValueError(f"--file {args.file}: no such file")
-    names = scenario_names(args.file)
+    names = scenario_names(scenario_file_of(args))
+    if not names:
+        raise ValueError(f"--scenario-file {args.scenario_file}: holds no scenario (names "
+                         f"starting with _ are not scenarios)")
     width = max(map(len, names))
     for name, description in names.items():
         print(f"{name:<{width}}  {description}")

@@ -6,16 +6,19 @@ streams the records to --json, resuming from it. See geodex_drake.experiments.tr
 import sys
 from pathlib import Path
 
-from geodex_drake.commands.options import (add_sensor_argument, check_output_file,
-                                           check_output_folder, integer_at_least,
-                                           positive_float, seed)
+from geodex_drake.commands.options import (add_scenario_file_argument, add_sensor_argument,
+                                           check_output_file, check_output_folder,
+                                           integer_at_least, positive_float,
+                                           scenario_file_of, seed)
 from geodex_drake.station.scenario import overrides_from_assignments
 from geodex_drake.systems.common import COMPARED_FEEDBACK, FEEDBACK
 from geodex_drake.experiments.trials import BACKENDS, format_trials_summary, run_trials
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`)")
+    parser.add_argument("scenario", help="a scenario name (see `geodex-drake scenarios`, "
+                                         "with --scenario-file for a file's)")
+    add_scenario_file_argument(parser)
     parser.add_argument("--n", type=integer_at_least(1), required=True,
                         help="trials per feedback signal")
     parser.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(COMPARED_FEEDBACK),
@@ -48,6 +51,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    filename = scenario_file_of(args)
     overrides = overrides_from_assignments(args.set)
     if args.duration is not None:
         overrides["duration"] = args.duration
@@ -62,7 +66,8 @@ def run(args) -> int:
                               seed=args.seed, overrides=overrides, backend=args.backend,
                               workers=args.workers, scheduler=args.scheduler,
                               json_path=args.json, progress=not args.quiet,
-                              command=getattr(args, "command_line", None))
+                              command=getattr(args, "command_line", None),
+                              scenario_file=filename)
     except KeyboardInterrupt:
         kept = (f"the finished trials are in {args.json}; the same command resumes"
                 if args.json else "nothing kept (no --json)")

@@ -63,11 +63,14 @@ def sensor_of(document) -> str:
 
 
 def settings_of(document) -> str:
-    """The run's overrides other than the sensor preset, as "key=value, ..." with dotted
-    keys in sorted order ("" for none): what else tells two trial runs apart."""
+    """The run's scenario file, if it has one ("scenario_file=PATH"), then its overrides
+    other than the sensor preset, as "key=value, ..." with dotted keys in sorted order (""
+    for none): what else tells two trial runs apart."""
     overrides = {k: v for k, v in (document.get("overrides") or {}).items() if k != "sensor"}
-    return ", ".join(f"{key}={json.dumps(value)}"
-                     for key, value in sorted(_flattened(overrides)))
+    settings = [f"{key}={json.dumps(value)}" for key, value in sorted(_flattened(overrides))]
+    if document.get("scenario_file"):
+        settings.insert(0, f"scenario_file={document['scenario_file']}")
+    return ", ".join(settings)
 
 
 def _flattened(tree, prefix=""):
@@ -136,16 +139,24 @@ def representative_record(records) -> dict | None:
 
 
 def rerun_trial(document, record):
-    """Simulates a recorded trial again (it is a function of its seed): an ExperimentResult."""
+    """Simulates a recorded trial again (it is a function of its seed): an ExperimentResult.
+    A document of a scenario file's trials loads the scenario from that file again; it must
+    be unchanged (its SHA-256 is the recorded one), else ValueError."""
     from geodex_drake.experiments.run import RunExperiment
     from geodex_drake.station.scenario import LoadScenario
-    from geodex_drake.experiments.trials import make_specs
+    from geodex_drake.experiments.trials import file_sha256, make_specs
 
+    scenario_file = document.get("scenario_file")
+    if scenario_file is not None and Path(scenario_file).is_file() and (
+            file_sha256(scenario_file) != document.get("scenario_file_sha256")):
+        raise ValueError(f"scenario file {scenario_file} changed since its trials ran (its "
+                         f"SHA-256 is not the recorded {document.get('scenario_file_sha256')})")
     specs = make_specs(document["scenario"], n=int(record["trial"]) + 1,
                        feedbacks=[record["feedback"]], seed=int(document["seed"]),
-                       overrides=document.get("overrides") or {})
+                       overrides=document.get("overrides") or {}, scenario_file=scenario_file)
     spec = specs[int(record["trial"])]
-    scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
+    scenario = LoadScenario(scenario_name=spec.scenario, filename=spec.scenario_file,
+                            overrides=spec.overrides)
     return RunExperiment(scenario, progress=False)
 
 

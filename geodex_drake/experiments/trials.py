@@ -41,11 +41,23 @@ deterministic); only the wall times differ.
 Results stream to the JSON file: it is rewritten atomically (FILE.tmp, then os.replace)
 after each finished trial, and a run on an existing file skips the trials it holds, so an
 interrupted run loses only the trials under way.
+
+A trial's grasp is identified in its record by `q0_sha256`: the SHA-256 of the station's
+initial positions q0 (the grasp and arm pose the inverse kinematics found for the trial's
+perturbed contacts), rounded to 1e-6 first (experiments.result.positions_sha256), so that
+last-bit float noise does not change it. Two machines' tables can be compared seed by seed:
+equal digests are the same grasp, and a different success from the same grasp is the
+simulation's, not the IK's; format_trials_summary prints one digest of them all.
+
+Scenarios from a file of one's own (`scenario_file`, the command line's --scenario-file):
+the trials load the scenario from it, in every worker; the document records its absolute
+path and its SHA-256, and a rerun on the JSON file refuses another file or a changed one.
 """
 
 import concurrent.futures
 import copy
 import dataclasses as dc
+import hashlib
 import json
 import math
 import multiprocessing
@@ -69,8 +81,9 @@ FORMAT = "geodex-drake trials 1"
 class TrialSpec:
     """One trial: the scenario's name, the feedback signal, the trial's index and seed, the
     overrides LoadScenario gets (the run's, the trial's perturbation, its seed and
-    feedback), and the perturbation as recorded (contact_offsets_m: the shift of each
-    contact point, in the object frame O [m])."""
+    feedback), the perturbation as recorded (contact_offsets_m: the shift of each
+    contact point, in the object frame O [m]), and the scenario file it is loaded from
+    (an absolute path; None: the packaged scenarios)."""
 
     scenario: str
     feedback: str
@@ -78,6 +91,7 @@ class TrialSpec:
     seed: int
     overrides: dict
     perturbation: dict = dc.field(default_factory=dict)
+    scenario_file: str | None = None
 
     @property
     def key(self) -> tuple:
@@ -129,9 +143,12 @@ def _merge(base: dict, extra: dict) -> dict:
 
 
 def make_specs(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed: int = 0,
-               overrides=None) -> list[TrialSpec]:
+               overrides=None, scenario_file=None) -> list[TrialSpec]:
     """The n trials per feedback signal of a run: trial i has seed `seed + i` and the same
-    perturbation for every feedback. Raises ValueError on a bad n, feedback or scenario."""
+    perturbation for every feedback. scenario_file: the YAML file of scenarios the trials
+    load `scenario_name` from (default: the packaged one; kept as an absolute path).
+    Raises ValueError on a bad n, feedback or scenario, FileNotFoundError on a missing
+    scenario file."""
     from geodex_drake.station.scenario import LoadScenario, check_seed
 
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
@@ -144,7 +161,8 @@ def make_specs(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
     if len(set(feedbacks)) != len(feedbacks):
         raise ValueError(f"feedbacks repeated: {feedbacks!r}")
     overrides = dict(overrides or {})
-    base = LoadScenario(scenario_name=scenario_name, overrides=overrides)
+    scenario_file = _absolute(scenario_file)
+    base = LoadScenario(scenario_name=scenario_name, filename=scenario_file, overrides=overrides)
     specs = []
     for index in range(n):
         trial_seed = int(seed) + index
@@ -153,28 +171,41 @@ def make_specs(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
         for feedback in feedbacks:
             specs.append(TrialSpec(scenario=scenario_name, feedback=feedback, index=index,
                                    seed=trial_seed, overrides={**trial, "feedback": feedback},
-                                   perturbation=perturbation))
+                                   perturbation=perturbation, scenario_file=scenario_file))
     return specs
+
+
+def _absolute(scenario_file) -> str | None:
+    """The scenario file as an absolute path (None stays None): the workers and a later
+    report find it from any folder."""
+    return None if scenario_file is None else str(Path(scenario_file).resolve())
+
+
+def file_sha256(path) -> str:
+    """The SHA-256 (hex) of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def run_trial(spec: TrialSpec) -> dict:
     """Runs one trial (in whichever process) and returns its record: the
-    ExperimentResult.record() with the trial's index ("trial") and perturbation, and for a
-    pivot its angle and reference every ANGLE_PERIOD (angle_times_s [s], angle_deg,
-    angle_reference_deg [deg]). A trial whose station cannot be built (an
-    InverseKinematicsError: no grasp or arm motion for its perturbed contacts) is recorded
-    with its "error" and no metrics; the summary counts it apart, as not run."""
+    ExperimentResult.record() (its q0_sha256 identifies the trial's grasp) with the trial's
+    index ("trial") and perturbation, and for a pivot its angle and reference every
+    ANGLE_PERIOD (angle_times_s [s], angle_deg, angle_reference_deg [deg]). A trial whose
+    station cannot be built (an InverseKinematicsError: no grasp or arm motion for its
+    perturbed contacts) is recorded with its "error", q0_sha256 None and no metrics; the
+    summary counts it apart, as not run."""
     from geodex_drake.experiments.run import LOG_PERIOD, RunExperiment
     from geodex_drake.station.grasping import InverseKinematicsError
     from geodex_drake.station.scenario import LoadScenario
 
-    scenario = LoadScenario(scenario_name=spec.scenario, overrides=spec.overrides)
+    scenario = LoadScenario(scenario_name=spec.scenario, filename=spec.scenario_file,
+                            overrides=spec.overrides)
     try:
         result = RunExperiment(scenario, meshcat=None, progress=False)
     except InverseKinematicsError as error:
         return {"scenario": spec.scenario, "feedback": spec.feedback, "seed": spec.seed,
-                "trial": spec.index, "perturbation": spec.perturbation, "success": False,
-                "error": str(error)}
+                "trial": spec.index, "perturbation": spec.perturbation, "q0_sha256": None,
+                "success": False, "error": str(error)}
     record = result.record()
     record.update(trial=spec.index, seed=spec.seed, perturbation=spec.perturbation)
     if result.object_angle_deg is not None:  # a pivot: its angle every ANGLE_PERIOD
@@ -243,19 +274,28 @@ def _key(record) -> tuple:
     return (record["scenario"], record["feedback"], int(record["trial"]), int(record["seed"]))
 
 
-def _document(scenario_name, seed, overrides, records, command=None) -> dict:
+def _file_fields(scenario_file) -> dict:
+    """The document's record of a scenario file: its path and SHA-256 (none for the
+    packaged scenarios)."""
+    if scenario_file is None:
+        return {}
+    return {"scenario_file": scenario_file, "scenario_file_sha256": file_sha256(scenario_file)}
+
+
+def _document(scenario_name, seed, overrides, records, command=None, files=None) -> dict:
     records = sorted(records, key=lambda r: (r["feedback"], r["trial"]))
     summary = summarize(records)
     return {"format": FORMAT, "scenario": scenario_name, "seed": seed, "overrides": overrides,
-            **({"command": command} if command is not None else {}),
+            **(files or {}), **({"command": command} if command is not None else {}),
             "feedback": {feedback: {**stats, "records": [r for r in records
                                                          if r["feedback"] == feedback]}
                          for feedback, stats in summary.items()}}
 
 
-def load_records(path, *, scenario_name, seed, overrides) -> list[dict]:
+def load_records(path, *, scenario_name, seed, overrides, files=None) -> list[dict]:
     """The records of an earlier run's JSON file (none if it does not exist). Raises
-    ValueError if it is not such a file or holds another run (scenario, seed, overrides)."""
+    ValueError if it is not such a file or holds another run (scenario, seed, overrides,
+    and the scenario file's path and SHA-256, `files`: _file_fields)."""
     path = Path(path)
     if not path.exists():
         return []
@@ -270,6 +310,12 @@ def load_records(path, *, scenario_name, seed, overrides) -> list[dict]:
     if theirs != ours:
         raise ValueError(f"{path} holds trials of another run (scenario, seed, overrides "
                          f"{theirs!r}, this run {ours!r}); give another --json file")
+    files = files or {}
+    for key, what in (("scenario_file", "from another scenario file"),
+                      ("scenario_file_sha256", "of the scenario file as it was before a change")):
+        if document.get(key) != files.get(key):
+            raise ValueError(f"{path} holds trials {what} ({key} {document.get(key)!r}, this "
+                             f"run {files.get(key)!r}); give another --json file")
     return [r for group in document.get("feedback", {}).values() for r in group["records"]]
 
 
@@ -407,11 +453,15 @@ def _execute(pending, *, backend, workers, scheduler, on_record):
 def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed: int = 0,
                overrides=None, backend: str = "local", workers: int | None = None,
                scheduler: str | None = None, json_path=None, progress: bool = True,
-               command: str | None = None) -> dict:
+               command: str | None = None, scenario_file=None) -> dict:
     """Runs n trials per feedback signal of `scenario_name` (see the module docstring) and
-    returns the JSON document: {"format", "scenario", "seed", "overrides", "command" (if
+    returns the JSON document: {"format", "scenario", "seed", "overrides",
+    "scenario_file" and "scenario_file_sha256" (with a scenario_file), "command" (if
     given), "feedback": {feedback: {n, successes, success_rate, ci_low, ci_high,
-    force_error_N, records}}}.
+    force_error_N, records}}}; each record has its trial's q0_sha256.
+
+    scenario_file: the YAML file of scenarios to load `scenario_name` from (default: the
+    packaged one), in every worker.
 
     overrides: the run's scenario overrides (e.g. {"duration": 2.0}). backend: "local" or
     "dask"; workers: processes (default: the cores; for dask, the LocalCluster's workers,
@@ -428,11 +478,13 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers (--workers) must be an integer >= 1, got {workers!r}")
     overrides = dict(overrides or {})
-    specs = make_specs(scenario_name, n=n, feedbacks=feedbacks, seed=seed, overrides=overrides)
+    specs = make_specs(scenario_name, n=n, feedbacks=feedbacks, seed=seed, overrides=overrides,
+                       scenario_file=scenario_file)
+    files = _file_fields(specs[0].scenario_file)
     records = []
     if json_path is not None:
         records = load_records(json_path, scenario_name=scenario_name, seed=seed,
-                               overrides=overrides)
+                               overrides=overrides, files=files)
     done = {_key(r) for r in records}
     pending = [spec for spec in specs if spec.key not in done]
     bar = _Progress(scenario_name, specs, records, progress)
@@ -441,7 +493,8 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
     def on_record(record):
         records.append(record)
         if json_path is not None:
-            _write_atomic(json_path, _document(scenario_name, seed, overrides, records, command))
+            _write_atomic(json_path, _document(scenario_name, seed, overrides, records, command,
+                                               files))
         bar.add(record)
 
     try:
@@ -450,7 +503,7 @@ def run_trials(scenario_name: str, *, n: int, feedbacks=COMPARED_FEEDBACK, seed:
                      scheduler=scheduler, on_record=on_record)
     finally:
         bar.close()
-    document = _document(scenario_name, seed, overrides, records, command)
+    document = _document(scenario_name, seed, overrides, records, command, files)
     if json_path is not None:
         _write_atomic(json_path, document)
     return document
@@ -464,11 +517,40 @@ def _interval_text(stats) -> str:
     return f"{stats['mean']:.3f} +- {stats['std']:.3f} ({stats['n']})"
 
 
+GRASPS_DIGEST_HEX = 12  # hex digits of grasps_digest that the summary prints
+
+
+def grasp_identities(document) -> dict[int, list]:
+    """Seed -> the distinct q0_sha256 of its records, in record order (None for a trial
+    not run); only the records that carry the key (older documents do not)."""
+    identities: dict = {}
+    for group in document["feedback"].values():
+        for record in group["records"]:
+            if "q0_sha256" in record:
+                found = identities.setdefault(int(record["seed"]), [])
+                if record["q0_sha256"] not in found:
+                    found.append(record["q0_sha256"])
+    return dict(sorted(identities.items()))
+
+
+def grasps_digest(document) -> str | None:
+    """One identity of all the trials' grasps: the SHA-256 (hex) of the JSON list of
+    [seed, q0_sha256] pairs of grasp_identities, by seed; None if no record has a
+    q0_sha256. Two tables with the same digest started every seed from the same grasp."""
+    identities = grasp_identities(document)
+    if not identities:
+        return None
+    pairs = [[seed, q0] for seed, found in identities.items() for q0 in found]
+    return hashlib.sha256(json.dumps(pairs).encode()).hexdigest()
+
+
 def format_trials_summary(document) -> str:
     """The paper's Table III for one scenario: per feedback signal, the success rate with
     its 95% Wilson interval, and the force error fed back (mean +- std (count), over the
     trials that have one: a trial without contact has none) of the successful and of the
-    failed trials; n/a if none has one."""
+    failed trials; n/a if none has one. Then the grasps' identity: the first
+    GRASPS_DIGEST_HEX hex digits of grasps_digest (each trial's q0_sha256 is in its
+    record), and a note for a seed whose feedback signals started from different grasps."""
     header = ["feedback", "success", "95% CI", "force error, success [N]",
               "force error, failure [N]"]
     rows = []
@@ -495,4 +577,13 @@ def format_trials_summary(document) -> str:
     if unjudged:
         lines.append(f"note: {unjudged} trial(s) ended before the judged window (metrics."
                      f"lift_end) and count as failures: their success is not judged")
+    digest = grasps_digest(document)
+    if digest is not None:
+        lines.append(f"grasps: {digest[:GRASPS_DIGEST_HEX]} (the digest of every trial's "
+                     f"q0_sha256, by seed; each trial's is in its JSON record)")
+        mixed = [str(seed) for seed, found in grasp_identities(document).items()
+                 if len(found) > 1]
+        if mixed:
+            lines.append(f"note: seed(s) {', '.join(mixed)} started from different grasps "
+                         f"under different feedback signals")
     return "\n".join(lines)
