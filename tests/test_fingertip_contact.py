@@ -133,3 +133,23 @@ def test_each_model_carries_the_hands_weight_on_the_fingertip():
     faces = [p.get_contact_results_output_port().Eval(c).hydroelastic_contact_info(0)
              .contact_surface().num_faces() for p, c, _ in (fine, coarse)]
     assert faces[1] < faces[0] / 2, faces
+
+
+def test_the_layout_names_the_fingertips_it_sets():
+    """Another hand's fingertips, by the layout: here two Allegro tips under other finger
+    names; only their skins change, and a finger the layout does not have is refused."""
+    from geodex_drake.models.taxels import TaxelLayout
+    layout = TaxelLayout.load().with_fingertips({"a": "thumb_tip", "b": "ring_tip"})
+    builder = DiagramBuilder()
+    plant, scene_graph, parser = AddGeodexPlant(
+        builder, "table", plant_config=MultibodyPlantConfig(**PLANT_CONFIG))
+    parser.AddModels(url=model_url("allegro_hand"))
+    with pytest.raises(ValueError, match="fingers must be distinct names from"):
+        SetFingertipContact(plant, scene_graph, FingertipContact(model="point"),
+                            fingers=["thumb"], layout=layout)
+    changed = SetFingertipContact(plant, scene_graph, FingertipContact(model="point"),
+                                  layout=layout)
+    plant.Finalize()
+    skins = _skins(plant)
+    assert set(changed) == set(skins["thumb"]) | set(skins["ring"])
+    assert not set(changed) & (set(skins["index"]) | set(skins["middle"]))

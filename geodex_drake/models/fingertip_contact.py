@@ -16,7 +16,7 @@ import dataclasses as dc
 import math
 
 from geodex_drake.geometry.checks import choice, real
-from geodex_drake.models.taxels import FINGERS, FINGERTIP_FRAMES, check_fingers
+from geodex_drake.models.taxels import TaxelLayout, check_fingers
 
 FINGERTIP_CONTACT_MODELS = ("hydroelastic", "point")
 
@@ -71,12 +71,14 @@ class FingertipContact:
         return math.sqrt(math.pi * SKIN_HYDROELASTIC_MODULUS * POINT_STIFFNESS_LOAD)
 
 
-def SetFingertipContact(plant, scene_graph, contact: FingertipContact, *, fingers=FINGERS,
-                        model_instance=None) -> list:
-    """Gives the fingertip skins of `fingers` (every collision geometry of each
-    ``<finger>_tip`` body, in `model_instance` if given) the contact model `contact`.
-    Call it after the hand is added and before ``plant.Finalize()``. Returns the
-    geometry ids it changed ([] when `contact` is the model's default).
+def SetFingertipContact(plant, scene_graph, contact: FingertipContact, *, fingers=None,
+                        model_instance=None, layout: TaxelLayout | None = None) -> list:
+    """Gives the fingertip skins of `fingers` (default: all of the layout's; every
+    collision geometry of each finger's fingertip body, layout.frame_name(finger), in
+    `model_instance` if given) the contact model `contact`. layout: the hand's sensed
+    fingertips (default: the packaged Allegro layout). Call it after the hand is added
+    and before ``plant.Finalize()``. Returns the geometry ids it changed ([] when
+    `contact` is the model's default).
 
     Raises ValueError for a bad `contact`, a finalized plant or a missing fingertip."""
     from pydrake.geometry import ProximityProperties, RoleAssign
@@ -84,14 +86,15 @@ def SetFingertipContact(plant, scene_graph, contact: FingertipContact, *, finger
     if not isinstance(contact, FingertipContact):
         raise ValueError(f"contact must be a FingertipContact, got {type(contact).__name__}")
     contact.check()
-    fingers = check_fingers(fingers)
+    layout = TaxelLayout.load() if layout is None else layout
+    fingers = layout.fingers if fingers is None else check_fingers(fingers, known=layout.fingers)
     if plant.is_finalized():
         raise ValueError("SetFingertipContact must be called before plant.Finalize()")
     if contact.is_model_default:
         return []
     inspector = scene_graph.model_inspector()
     changed = []
-    for name in (FINGERTIP_FRAMES[finger] for finger in fingers):
+    for name in (layout.frame_name(finger) for finger in fingers):
         if model_instance is None:
             found = plant.HasBodyNamed(name)
         else:
