@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from geodex_drake.models.taxels import TaxelLayout
-from geodex_drake.sensing.skin_pressure import (SkinSamples, contact_shift, signed_distance,
-                                                skin_on_shape_load)
+from geodex_drake.sensing.skin_pressure import (SkinSamples, contact_shift, convex_planes,
+                                                signed_distance, skin_on_shape_load)
 
 LAYOUT = TaxelLayout.load()
 STIFFNESS = 5e5 / LAYOUT.radius  # E / r [Pa/m], the hand model's skin
@@ -114,3 +114,45 @@ def test_a_line_contact_beyond_the_near_taxels_is_still_whole(samples):
                                 max_shift=-0.004)
     np.testing.assert_allclose(narrow.forces, wide.forces, atol=1e-12)
     assert (wide.forces > 0.05 * 4.0).sum() >= 3  # several taxels along the pad
+
+
+def _box_planes(size):
+    """A box of full sizes `size` as the "convex" planes (its six faces)."""
+    half = 0.5 * np.asarray(size, dtype=float)
+    normals = np.vstack([np.eye(3), -np.eye(3)])
+    return convex_planes(2.0 * normals, normals * np.r_[half, half][:, None])  # made unit
+
+
+@pytest.mark.parametrize("point, distance, normal", [
+    ([0.0, 0.0, 0.04], 0.01, [0, 0, 1]),     # off a face: exact
+    ([0.0, 0.04, 0.0], -0.01, [0, 1, 0]),    # inside: the nearest face, exact
+    ([0.13, 0.09, 0.0], 0.04, [0, 1, 0]),    # off an edge: the farthest plane (0.05 exact)
+])
+def test_a_convex_polytope_s_distance_is_its_farthest_plane_s(point, distance, normal):
+    planes = _box_planes((0.2, 0.1, 0.06))
+    d, n = signed_distance("convex", planes, [point])
+    np.testing.assert_allclose(d, [distance], atol=1e-12)
+    np.testing.assert_allclose(n, [normal], atol=1e-12)
+    box, _ = signed_distance("box", (0.2, 0.1, 0.06), [point])
+    assert d[0] <= box[0] + 1e-12  # never more than the distance
+
+
+def test_a_press_on_a_box_as_a_convex_polytope_is_the_box_s(samples):
+    """The pad pressed on a box's face: its planes as a "convex" shape give the same taxel
+    loads as the box primitive (the skin near the face sees the same distances)."""
+    R_GF = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # pad down
+    p_GF = np.array([0.0, 0.0, 0.05 + LAYOUT.radius - 0.0005])
+    size = (0.2, 0.2, 0.1)
+    box = skin_on_shape_load(LAYOUT, samples, "box", size, R_GF, p_GF, 4.0, STIFFNESS)
+    convex = skin_on_shape_load(LAYOUT, samples, "convex", _box_planes(size), R_GF, p_GF, 4.0,
+                                STIFFNESS)
+    np.testing.assert_allclose(convex.forces, box.forces, atol=1e-12)
+    np.testing.assert_allclose(convex.load_normals, box.load_normals, atol=1e-12)
+    assert (box.forces > 0.05 * 4.0).sum() >= 3
+
+
+def test_convex_planes_need_a_polytope():
+    with pytest.raises(ValueError, match="4 or more faces"):
+        convex_planes(np.eye(3), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="nonzero outward normal"):
+        convex_planes(np.zeros((4, 3)), np.zeros((4, 3)))

@@ -932,3 +932,93 @@ def test_another_system_s_initialization_reads_the_sensor_as_after_its_first_upd
     assert sensor.updated(sensor_context)
     np.testing.assert_array_equal(seen, sensor.get_finger_forces_output_port().Eval(
         sensor_context))
+
+
+BLOCK_SIZE = np.array([0.04, 0.03, 0.03])  # [m]
+
+
+def _block_obj(path):
+    """An OBJ file of the block (BLOCK_SIZE, centred at its origin): 8 vertices, 6 quads."""
+    h = BLOCK_SIZE / 2
+    vertices = [(sx * h[0], sy * h[1], sz * h[2]) for sz in (-1, 1) for sy in (-1, 1)
+                for sx in (-1, 1)]
+    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in vertices)
+                    + "".join("f " + " ".join(map(str, f)) + "\n" for f in faces))
+    return path
+
+
+def _pressed_block(geometry, *, query=True):
+    """The fixed hand's index pad pressed 1 mm into a free block whose collision geometry
+    is `geometry` (SDF), point contact: the index's ideal taxel readings [N] after two
+    updates of the sensor, and the warnings they raised."""
+    import warnings
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(**dict(
+        PLANT_CONFIG, contact_model="point", use_sampled_output_ports=False)), builder)
+    parser = Parser(plant)
+    ConfigurePackageMap(parser.package_map())
+    ProcessModelDirectives(LoadDirectives("allegro_fixed_table"), plant, parser)
+    parser.AddModelsFromString(f"""<?xml version="1.0"?>
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu"><model name="block"><link name="block">
+<inertial><mass>0.1</mass><inertia><ixx>1e-4</ixx><iyy>1e-4</iyy><izz>1e-4</izz>
+<ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial>
+<collision name="skin_side"><geometry>{geometry}</geometry></collision>
+</link></model></sdf>""", "sdf")
+    plant.Finalize()
+    diagram = builder.Build()
+    diagram_context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(diagram_context)
+    X_WF = plant.GetBodyByName("index_tip").EvalPoseInWorld(plant_context)
+    p_FB = [TaxelLayout.load().radius - 0.001 + BLOCK_SIZE[0] / 2, 0.0, -0.008]
+    plant.SetFreeBodyPose(plant_context, plant.GetBodyByName("block"),
+                          X_WF @ RigidTransform(p_FB))
+    sensor = TactileSensorModel(plant, params=TactileSensorParams.ideal())
+    context = sensor.CreateDefaultContext()
+    sensor.get_contact_results_input_port().FixValue(context, AbstractValue.Make(
+        plant.get_contact_results_output_port().Eval(plant_context)))
+    sensor.get_body_poses_input_port().FixValue(context, AbstractValue.Make(
+        plant.get_body_poses_output_port().Eval(plant_context)))
+    if query:
+        sensor.get_geometry_query_input_port().FixValue(context, AbstractValue.Make(
+            scene_graph.get_query_output_port().Eval(
+                scene_graph.GetMyContextFromRoot(diagram_context))))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _step(sensor, context)
+        _step(sensor, context)
+        readings = sensor.get_taxel_forces_output_port().Eval(context).reshape(K, N)[INDEX]
+    return readings.copy(), [str(w.message) for w in caught]
+
+
+def test_a_mesh_or_convex_object_presses_the_skin_as_its_primitive_does(tmp_path):
+    """The geometry query's skin pressure on a Mesh and on a Convex of a block (their
+    convex hull) is the Box primitive's: the same share of the reading on each taxel
+    (the plant's point contact force itself differs a little between a Box and a mesh),
+    with no warning. The negative control: the spread model (no geometry query) puts the
+    reading elsewhere by far more."""
+    path = _block_obj(tmp_path / "block.obj")
+    box, warned = _pressed_block(f"<box><size>{' '.join(map(str, BLOCK_SIZE))}</size></box>")
+    assert box.sum() > 0.1 and (box > 0).sum() >= 2 and not warned
+    share = box / box.sum()
+    for geometry in (f"<mesh><uri>file://{path}</uri></mesh>",
+                     f"<mesh><uri>file://{path}</uri><drake:declare_convex/></mesh>"):
+        readings, warned = _pressed_block(geometry)
+        assert not warned
+        assert readings.sum() > 0.1
+        np.testing.assert_allclose(readings / readings.sum(), share, atol=0.01)
+    spread, _ = _pressed_block(f"<mesh><uri>file://{path}</uri></mesh>", query=False)
+    assert np.abs(spread / spread.sum() - share).max() > 0.1
+
+
+def test_a_shape_the_skin_model_does_not_know_is_warned_once():
+    """An Ellipsoid: one warning naming the geometry, its shape and the model used (the
+    spread readings), over two updates; its readings are the spread ones."""
+    geometry = "<drake:ellipsoid><a>0.02</a><b>0.015</b><c>0.015</c></drake:ellipsoid>"
+    readings, warned = _pressed_block(geometry)
+    (message,) = warned
+    assert "Ellipsoid" in message and "'block::skin_side'" in message
+    assert "spread over the taxels within point_contact_radius" in message
+    spread, warned = _pressed_block(geometry, query=False)
+    assert not warned
+    np.testing.assert_array_equal(readings, spread)

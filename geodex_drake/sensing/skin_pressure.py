@@ -18,7 +18,8 @@ then reads f_i = (E / r) sum_{j in i} A_j max(0, d_j + s), and sum_i f_i = F_n.
 
 Frames: the samples are in the fingertip frame F (geodex_drake/models/taxels.py); a shape's
 signed distance is in its own frame G (Drake's canonical frames: a box centred at Go, a
-cylinder and a capsule along z, a half space z <= 0). Lengths [m], forces [N], pressure [Pa].
+cylinder and a capsule along z, a half space z <= 0; a convex polytope, e.g. a mesh's convex
+hull, by its face planes in G). Lengths [m], forces [N], pressure [Pa].
 """
 
 import dataclasses as dc
@@ -28,7 +29,7 @@ import numpy as np
 from geodex_drake.models.taxels import TaxelLayout
 from geodex_drake.sensing.taxel_forces import TaxelLoad, nearest_taxels
 
-SHAPES = ("box", "sphere", "cylinder", "capsule", "half_space")
+SHAPES = ("box", "sphere", "cylinder", "capsule", "half_space", "convex")
 
 
 @dc.dataclass(frozen=True)
@@ -105,7 +106,12 @@ def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
 
     shape / size: "box" (the full sizes along x, y, z), "sphere" (radius,),
     "cylinder" (radius, length; along z), "capsule" (radius, length of its axis segment;
-    along z), "half_space" (no size: the half space z <= 0)."""
+    along z), "half_space" (no size: the half space z <= 0), "convex" ((normals (P, 3),
+    offsets (P,)): the polytope n_k . p <= offset_k of its P face planes, unit outward
+    normals; `convex_planes`). For "convex" the distance is the largest over the planes,
+    exact inside and off a face, and less than the true distance off an edge or a corner
+    (where the normal is the farthest plane's): a lower bound that still changes no faster
+    than the distance, which is all skin_on_shape_load needs of points outside."""
     p = np.atleast_2d(np.asarray(p_GQ, dtype=float))
     if shape == "box":
         return _box(p, 0.5 * np.asarray(size, dtype=float), with_normals)
@@ -119,7 +125,29 @@ def signed_distance(shape: str, size, p_GQ, *, with_normals: bool = True):
         return p[:, 2].copy(), np.tile([0.0, 0.0, 1.0], (len(p), 1))
     if shape == "cylinder":
         return _cylinder(p, float(size[0]), 0.5 * float(size[1]))
+    if shape == "convex":
+        normals, offsets = size
+        heights = p @ np.asarray(normals).T - np.asarray(offsets)
+        farthest = heights.argmax(axis=1)
+        distance = heights[np.arange(len(p)), farthest]
+        return distance, (np.asarray(normals)[farthest] if with_normals else None)
     raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
+
+
+def convex_planes(normals, points) -> tuple[np.ndarray, np.ndarray]:
+    """The "convex" size of a convex polytope from its faces: normals (P, 3) outward (made
+    unit), and a point of each face (P, 3) [m]; returns (normals (P, 3), offsets (P,) [m]).
+    Raises ValueError unless there are at least 4 faces with nonzero, finite normals."""
+    normals = np.asarray(normals, dtype=float).reshape(-1, 3)
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    lengths = np.linalg.norm(normals, axis=1)
+    if (len(normals) < 4 or points.shape != normals.shape or not np.all(np.isfinite(points))
+            or not np.all(np.isfinite(lengths) & (lengths > 0))):
+        raise ValueError(f"a convex polytope needs 4 or more faces with a nonzero outward "
+                         f"normal and a point each, got normals of shape {normals.shape} and "
+                         f"points of shape {points.shape}")
+    normals = normals / lengths[:, None]
+    return normals, np.einsum("ij,ij->i", normals, points)
 
 
 def _radial(offset, radius):

@@ -7,11 +7,13 @@ ContactResults, moves it into each fingertip frame F and keeps the state.
 """
 
 import copy
+import warnings
 
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, Capsule, Cylinder, HalfSpace, QueryObject, Sphere
+from pydrake.geometry import (Box, Capsule, Convex, Cylinder, HalfSpace, Mesh, QueryObject,
+                              Sphere)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
@@ -31,7 +33,7 @@ from geodex_drake.sensing.error_model import (
     touching_taxels,
     unresponsive_taxels,
 )
-from geodex_drake.sensing.skin_pressure import SkinSamples, skin_on_shape_load
+from geodex_drake.sensing.skin_pressure import SkinSamples, convex_planes, skin_on_shape_load
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
     integrate_faces_on_taxels,
@@ -142,10 +144,13 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
     surface's taxels sum to its net normal force F . n_mean, with F the solved contact force the
     fingertip applies on the object (HydroelasticContactInfo.F_Ac_W, signed) and n_mean the
     unit pressure-weighted mean face normal pointing out of the skin (for a flat press: the
-    surface normal, so the taxels sum to the force normal to it). With point contact, the
-    normal force f_Bc_W . n at the contact point is spread over the taxels within
-    ``point_contact_radius``. Every collision geometry of a fingertip body counts as its skin.
-    See geodex_drake/sensing/ for the equations.
+    surface normal, so the taxels sum to the force normal to it). With point contact and the
+    geometry_query input, the normal force f_Bc_W . n is shaped by the skin's pressure on the
+    touched shape (sensing/skin_pressure.py: a Box, Sphere, Cylinder, Capsule, HalfSpace, or
+    a Mesh or Convex as its convex hull, as Drake's point contact takes it); without the
+    input, or for another shape (a warning names it, once per geometry), it is spread over
+    the taxels within ``point_contact_radius``. Every collision geometry of a fingertip body
+    counts as its skin. See geodex_drake/sensing/ for the equations.
 
     Timing: the sensor samples its inputs at its own updates. A discrete plant with
     ``use_sampled_output_ports`` (the default) reports at time t the contact results of the step
@@ -166,6 +171,7 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
         # geometries' pressed shape (see _pressed_shape), found on first use.
         self._skin_samples = SkinSamples.of(self._layout, self._p.skin_sample_spacing)
         self._pressed_shapes = {}
+        self._warned = set()  # the geometries a warning named (_warn_once)
         self._declare_inputs()
         self._declare_state()
         self._declare_update(self._p.period, self._update)
@@ -570,21 +576,52 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
     def _pressed_shape(self, query, skin, touched):
         """(shape, size, E / r [Pa/m]) for the skin pressure of `skin` on the geometry
         `touched`, or None: a shape skin_pressure does not know, or a skin without a
-        hydroelastic_modulus. Looked up once per pair of geometries."""
+        hydroelastic_modulus, either of which a warning names (once per geometry): that
+        contact is then spread over the taxels (point_contact_radius). Looked up once per
+        pair of geometries."""
         key = (skin, touched)
         if key not in self._pressed_shapes:
             inspector = query.inspector()
             modulus = inspector.GetProximityProperties(skin).GetPropertyOrDefault(
                 "hydroelastic", "hydroelastic_modulus", 0.0)
-            shape = _shape_and_size(inspector.GetShape(touched))
+            drake_shape = inspector.GetShape(touched)
+            shape = _shape_and_size(drake_shape)
+            if shape is None:
+                self._warn_once(touched, f"TactileSensorModel: the skin pressure model does "
+                                f"not know the shape {type(drake_shape).__name__} of geometry "
+                                f"{inspector.GetName(touched)!r}; a fingertip's point contact "
+                                f"with it is spread over the taxels within "
+                                f"point_contact_radius (the cruder model)")
+            if not modulus > 0:
+                self._warn_once(skin, f"TactileSensorModel: the fingertip skin geometry "
+                                f"{inspector.GetName(skin)!r} has no hydroelastic_modulus; "
+                                f"its point contacts are spread over the taxels within "
+                                f"point_contact_radius (the cruder model)")
             self._pressed_shapes[key] = (
                 None if shape is None or not modulus > 0
                 else (*shape, float(modulus) / self._layout.radius))
         return self._pressed_shapes[key]
 
+    def _warn_once(self, geometry, message: str) -> None:
+        """warnings.warn(message) the first time for `geometry` (a GeometryId)."""
+        if geometry not in self._warned:
+            self._warned.add(geometry)
+            warnings.warn(message, stacklevel=2)
+
 
 def _shape_and_size(shape):
-    """The skin_pressure name and size of a Drake shape, or None if it has none."""
+    """The skin_pressure name and size of a Drake shape, or None if it has none. A Mesh or
+    a Convex is its convex hull (Drake's GetConvexHull, scaled): exact for a convex mesh,
+    the hull's planes for a concave one (its pockets are filled)."""
+    if isinstance(shape, (Mesh, Convex)):
+        try:
+            hull = shape.GetConvexHull()
+        except RuntimeError:  # a mesh Drake cannot read or hull
+            return None
+        faces = range(hull.num_faces())
+        return "convex", convex_planes(
+            [hull.face_normal(f) for f in faces],
+            [hull.vertex(hull.element(f).vertex(0)) for f in faces])
     if isinstance(shape, Box):
         return "box", (shape.width(), shape.depth(), shape.height())
     if isinstance(shape, Sphere):
