@@ -243,3 +243,42 @@ screwdriver_pivot:
   planner: {sigma: 0.5, min_force: 1.0, max_force: 10.0}
   hand_gains: {p: 50.0, d: 0.5}
   admittance: {closing_force: 10.0, stiffness: 500.0}
+
+fixed_hand_grasp:
+  description: >-
+    The hand alone, welded pointing down over the table (no arm): a 3-finger grasp holds a
+    0.082 kg sphere in the air, 15 cm above the table, against gravity.
+  plant_config: *fast_plant
+  object: sphere
+  robot: {arm: null}
+  directives:
+  - add_directives: {file: package://geodex_models/directives/allegro_fixed_table.dmd.yaml}
+  - add_directives: {file: package://geodex_models/directives/objects/sphere_in_hand.dmd.yaml}
+  duration: 5.0
+  grasp:
+    fingers: [thumb, index, middle]
+    # A tripod in front of the palm (the thumb reaches no lower than about 11 cm below the
+    # palm): the thumb on top, along the axis (0.29, 0, 0.96) tilted toward the palmar
+    # side, the index and middle fingertips below, 25 deg either side of the axis.
+    contact_points: [[0.0087, 0.0, 0.0287], [-0.0079, -0.0127, -0.026], [-0.0079, 0.0127, -0.026]]
+    contact_normals: [[-0.289, 0.0, -0.957], [0.262, 0.423, 0.868], [0.262, -0.423, 0.868]]
+    pad_alignment: 0.5
+    nominal_positions:
+      joint_1: 0.6
+      joint_2: 0.5
+      joint_5: 0.6
+      joint_6: 0.5
+      joint_9: 1.4
+      joint_10: 1.5
+      joint_11: 1.2
+      joint_12: 1.3
+      joint_13: 0.6
+      joint_14: 0.5
+      joint_15: 0.4
+  # No lift (nothing moves the hand): the sphere is judged still in the hand from 1 s on.
+  metrics: {convergence_time: 2.0, hold_start: 1.0, lift_end: 5.0, lift_height: 0.0,
+            max_rotation: null, max_displacement: 0.002}
+  object_params: {mass: 0.082, com: [0, 0, 0], finger_friction: 0.8}
+  planner: {sigma: 0.5, min_force: 0.5, max_force: 10.0, replan_distance: 0.005, replan_angle: 0.2}
+  hand_gains: {p: 50.0, d: 0.5}
+  admittance: {closing_force: 1.0, stiffness: 500.0}

@@ -52,3 +52,27 @@ def set_index_press(plant, plant_context, slide, hand, depth):
         plant.GetJointByName(f"joint_{k}").set_angle(plant_context, q[k])
     plant.get_desired_state_input_port(hand).FixValue(plant_context, np.r_[q, np.zeros(16)])
     slide.set_translation(plant_context, -(TIP_TO_ROOT - depth))
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--ik-start-seed", type=int, default=None, metavar="N",
+        help="SolveGrasp's default start_seed for the whole run (other perturbed starts of "
+             "the grasp's inverse kinematics; default 0): the tests must pass on any")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ik_start_seed(request):
+    """With --ik-start-seed N, SolveGrasp's default start_seed is N for the session (in
+    this process: trials run in worker processes keep 0)."""
+    seed = request.config.getoption("--ik-start-seed")
+    if seed is None:
+        yield None
+        return
+    if seed < 0:
+        raise pytest.UsageError(f"--ik-start-seed must be an integer >= 0, got {seed}")
+    from geodex_drake.station.grasping import SolveGrasp
+    defaults = SolveGrasp.__kwdefaults__
+    saved, defaults["start_seed"] = defaults["start_seed"], seed
+    yield seed
+    defaults["start_seed"] = saved

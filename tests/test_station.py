@@ -1,4 +1,5 @@
-"""The station builds for every scenario, and a short run logs and scores it."""
+"""The station builds for every scenario (with an arm or none), a short run logs and
+scores it, and the grasp's inverse kinematics meets its constraints from any start."""
 
 import dataclasses as dc
 
@@ -8,14 +9,15 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
 from geodex_drake.experiments.run import RunExperiment
+from geodex_drake.experiments.trials import trial_overrides
 from geodex_drake.models.taxels import FINGERS
+from geodex_drake.station.grasping import InverseKinematicsError, SolveGrasp
 from geodex_drake.station.motion import PlanStationMotion, StationMotion
 from geodex_drake.station.scenario import LoadScenario, scenario_names
 from geodex_drake.station.station import MakeStation
 
 SUBSYSTEMS = {"plant", "scene_graph", "tactile_sensor", "force_estimator", "force_planner",
-              "admittance_controller", "raw_forces", "object_pose", "arm_trajectory",
-              "gravity_compensation"}
+              "admittance_controller", "raw_forces", "object_pose", "gravity_compensation"}
 OUTPUT_PORTS = {
     "plant.state", "plant.body_poses", "plant.contact_results", "scene_graph.query",
     "tactile_sensor.taxel_forces", "tactile_sensor.finger_forces",
@@ -29,6 +31,40 @@ OUTPUT_PORTS = {
     "raw_forces.estimated_forces_W", "raw_forces.status",
     "force_planner.desired_forces_W", "force_planner.margin", "force_planner.status",
     "admittance_controller.hand_desired_state", "admittance_controller.hand_actuation"}
+
+
+def skin_errors(plant, context, scenario) -> np.ndarray:
+    """Per grasp finger, how far [m] its skin point (the fingertip's centre plus the tip
+    radius along the contact normal) is from where the grasp puts it (the contact point,
+    `squeeze` deep), at the context's positions."""
+    layout = scenario.robot.layout()
+    hand = plant.GetModelInstanceByName(scenario.robot.hand)
+    X_WO = plant.GetBodyByName(scenario.object).EvalPoseInWorld(context)
+    errors = []
+    for finger, p_OC, n_O in zip(scenario.grasp.fingers, scenario.grasp.contact_points,
+                                 scenario.grasp.contact_normals):
+        p_WF = plant.GetFrameByName(layout.frame_name(finger), hand).CalcPoseInWorld(
+            context).translation()
+        n_O = np.asarray(n_O) / np.linalg.norm(n_O)
+        skin_point = X_WO.inverse() @ p_WF + layout.radius * n_O
+        errors.append(np.linalg.norm(skin_point - (np.asarray(p_OC)
+                                                   + scenario.grasp.squeeze * n_O)))
+    return np.array(errors)
+
+
+def pad_angles(plant, context, scenario) -> np.ndarray:
+    """Per grasp finger, the angle [rad] between its pad normal (+x of the fingertip
+    frame) and the contact normal."""
+    layout = scenario.robot.layout()
+    hand = plant.GetModelInstanceByName(scenario.robot.hand)
+    R_WO = plant.GetBodyByName(scenario.object).EvalPoseInWorld(context).rotation()
+    angles = []
+    for finger, n_O in zip(scenario.grasp.fingers, scenario.grasp.contact_normals):
+        pad_W = plant.GetFrameByName(layout.frame_name(finger), hand).CalcPoseInWorld(
+            context).rotation().matrix()[:, 0]
+        n_W = R_WO @ (np.asarray(n_O) / np.linalg.norm(n_O))
+        angles.append(np.arccos(np.clip(pad_W @ n_W, -1.0, 1.0)))
+    return np.array(angles)
 
 
 def actuated_positions(plant, context, instance_name):
@@ -46,13 +82,16 @@ def test_station_builds_with_named_subsystems_and_ports(name):
     diagram = MakeStation(scenario, meshcat=None, motion=motion)
     names = {system.get_name() for system in diagram.GetSystems()}
     assert SUBSYSTEMS <= names and (scenario.pivot is None) == ("hand_reference" not in names)
+    arm = scenario.robot.arm
+    assert ("arm_trajectory" in names) == (arm is not None) == (motion.arm_trajectory
+                                                                is not None)
     tracked = scenario.pivot is not None and scenario.pivot.tracking.enabled
     assert tracked == ("pivot_tracker" in names) == (name == "cube_pivot")
     tracker_ports = {"pivot_tracker.desired_forces_W", "pivot_tracker.correction_W"}
     exported = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
     # Every output port of every subsystem the station adds by name, and nothing else.
     added = SUBSYSTEMS | ({"hand_reference"} if scenario.pivot is not None else set()) | (
-        {"pivot_tracker"} if tracked else set())
+        {"pivot_tracker"} if tracked else set()) | ({"arm_trajectory"} if arm else set())
     assert exported == {f"{system.get_name()}.{system.get_output_port(i).get_name()}"
                         for system in diagram.GetSystems() if system.get_name() in added
                         for i in range(system.num_output_ports())}
@@ -86,19 +125,16 @@ def test_station_builds_with_named_subsystems_and_ports(name):
     diagram.SetRandomContext(diagram_context, RandomGenerator(7))
     context = plant.GetMyContextFromRoot(diagram_context)
     np.testing.assert_array_equal(plant.GetPositions(context), motion.q0)
-    np.testing.assert_array_equal(
-        diagram.GetOutputPort("admittance_controller.hand_desired_state").Eval(
-            diagram_context)[:16], actuated_positions(plant, context, "allegro_hand"))
-    np.testing.assert_allclose(motion.arm_trajectory.value(0.0).ravel(),
-                               actuated_positions(plant, context, "fr3"), atol=1e-12)
-    body = plant.GetBodyByName(scenario.object)
-    X_WO = body.EvalPoseInWorld(context)
-    for finger, p_OC, n_O in zip(scenario.grasp.fingers, scenario.grasp.contact_points,
-                                 scenario.grasp.contact_normals):
-        p_WF = plant.GetFrameByName(f"{finger}_tip").CalcPoseInWorld(context).translation()
-        n_O = np.asarray(n_O) / np.linalg.norm(n_O)
-        skin_point = X_WO.inverse() @ p_WF + 0.012 * n_O  # `squeeze` deep in the object
-        assert np.linalg.norm(skin_point - (p_OC + scenario.grasp.squeeze * n_O)) < 2e-4  # IK: 1e-4 a side
+    controller = diagram.GetSubsystemByName("admittance_controller")
+    np.testing.assert_array_equal(  # (its output is the first update's: it may have moved)
+        controller.desired_positions(controller.GetMyContextFromRoot(diagram_context)),
+        actuated_positions(plant, context, scenario.robot.hand))
+    if arm is not None:
+        np.testing.assert_allclose(motion.arm_trajectory.value(0.0).ravel(),
+                                   actuated_positions(plant, context, arm), atol=1e-12)
+    X_WO = plant.GetBodyByName(scenario.object).EvalPoseInWorld(context)
+    assert np.all(skin_errors(plant, context, scenario) < 2e-4)  # IK: 1e-4 a side
+    assert np.all(pad_angles(plant, context, scenario) <= scenario.grasp.pad_alignment + 1e-4)
     if scenario.pivot is None:
         assert motion.hand_reference is None and motion.planned_contacts is None
     else:  # the fingers' reference starts at the grasp, the planned contacts where they touch
@@ -130,6 +166,9 @@ def test_the_station_starts_where_its_motion_says():
         MakeStation(scenario, motion=dc.replace(motion, q0=q0[:-1]))
     with pytest.raises(ValueError, match=r"q0 must be a finite vector"):
         StationMotion(q0=np.full(3, np.nan), arm_trajectory=motion.arm_trajectory)
+    with pytest.raises(ValueError, match=r"motion.arm_trajectory must be given with "
+                                         r"robot.arm='fr3', got None"):
+        MakeStation(scenario, motion=dc.replace(motion, arm_trajectory=None))
 
 
 @pytest.mark.parametrize("feedback", ["estimated", "raw"])
@@ -258,7 +297,6 @@ def test_a_grasp_with_the_arm_through_itself_is_refused():
     clear of itself."""
     from geodex_drake.models.robot import ARM, HAND, HAND_ROOT
     from geodex_drake.models.taxels import FINGERTIP_FRAMES, TIP_RADIUS
-    from geodex_drake.station.grasping import InverseKinematicsError, SolveGrasp
 
     scenario = LoadScenario(scenario_name="cylinder_grasp")
     plant, context = _scenario_plant(scenario)
@@ -288,14 +326,15 @@ def test_a_grasp_with_the_arm_through_itself_is_refused():
                  contact_normals_O=[X_OW.rotation() @ n_W], squeeze=squeeze,
                  hand_alignment=np.pi, nominal=q, fixed_position_indices=arm_q, attempts=2)
     with pytest.raises(InverseKinematicsError,
-                       match=r"[12] solutions rejected for self-collision"):
+                       match=r"[1-9]\d* answers rejected for self-collision"):
         SolveGrasp(plant, context, self_collision_instances=[arm], **grasp)
     answer = SolveGrasp(plant, context, **grasp)
     plant.SetPositions(context, answer)
     assert _arm_overlap_depth(plant, context) > 0.005
     for name in scenario_names():
         scenario = LoadScenario(scenario_name=name)
-        assert not _arm_overlaps(scenario, PlanStationMotion(scenario).q0), name
+        if scenario.robot.arm is not None:
+            assert not _arm_overlaps(scenario, PlanStationMotion(scenario).q0), name
 
 
 def _arm_overlap_depth(plant, context) -> float:
@@ -307,3 +346,165 @@ def _arm_overlap_depth(plant, context) -> float:
     query = plant.get_geometry_query_input_port().Eval(context)
     return max([p.depth for p in query.ComputePointPairPenetration()
                 if p.id_A in shapes and p.id_B in shapes], default=0.0)
+
+
+def _hold(scenario, motion, seconds=0.5, seed=7):
+    """The object's positions in W [m] over `seconds` of the station of `scenario`, from a
+    context after SetRandomContext(RandomGenerator(seed)), every 10 ms; and whether that
+    context started at motion.q0."""
+    station = MakeStation(scenario, motion=motion)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    station.SetRandomContext(context, RandomGenerator(seed))
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    at_grasp = bool(np.array_equal(plant.GetPositions(plant_context), motion.q0))
+    body = plant.GetBodyByName(scenario.object)
+    positions = [body.EvalPoseInWorld(plant_context).translation()]
+    for t in np.arange(1, round(seconds / 0.01) + 1) * 0.01:
+        simulator.AdvanceTo(t)
+        positions.append(body.EvalPoseInWorld(plant_context).translation())
+    return np.array(positions), at_grasp
+
+
+def test_the_fixed_hand_holds_the_sphere_in_the_air_and_a_missed_grasp_drops_it():
+    """fixed_hand_grasp: no arm (no arm trajectory, no arm source), only the hand's joints
+    move in the IK, and the sphere, a free body 15 cm up, stays in the air: over 1 cm above
+    the table and within 5 mm of its start for 0.5 s. The negative control: the index and
+    middle contact points 13 mm further out along their normals, so that the fingertips
+    stop short of the sphere; it drops."""
+    scenario = LoadScenario(scenario_name="fixed_hand_grasp")
+    assert scenario.robot.arm is None
+    motion = PlanStationMotion(scenario)
+    assert motion.arm_trajectory is None and motion.hand_reference is None
+    plant, context = _scenario_plant(scenario)
+    hand = plant.GetModelInstanceByName(scenario.robot.hand)
+    moved = set(np.flatnonzero(np.abs(motion.q0 - plant.GetPositions(context)) > 0))
+    hand_q = {plant.get_joint(j).position_start() + k for j in plant.GetJointIndices(hand)
+              for k in range(plant.get_joint(j).num_positions())}
+    assert moved and moved <= hand_q  # only the hand's joints moved
+    positions, at_grasp = _hold(scenario, motion)
+    assert at_grasp
+    assert np.min(positions[:, 2]) - 0.03 > 0.01  # the sphere's bottom over the table top
+    assert np.max(np.linalg.norm(positions - positions[0], axis=1)) < 0.005
+    points = np.asarray(scenario.grasp.contact_points, dtype=float)
+    points[1:] *= 1.5  # the index and middle: 13 mm off the sphere's surface
+    missed = LoadScenario(scenario_name="fixed_hand_grasp", overrides={
+        "grasp": {"contact_points": points.tolist()}})
+    dropped, _ = _hold(missed, PlanStationMotion(missed))
+    assert np.max(np.linalg.norm(dropped - dropped[0], axis=1)) > 0.005
+
+
+def test_a_random_context_starts_at_the_grasp_and_the_object_stays():
+    """diagram.SetRandomContext(context, RandomGenerator(7)) draws the sensor's errors and
+    puts the plant at the motion's q0: the cylinder, grasped where it stands, neither
+    falls over nor moves by 5 mm in 0.5 s; and a context moved off q0 (every position by
+    0.01) is back at q0 after it: the random context is the grasp, not whatever the
+    context held."""
+    scenario = LoadScenario(scenario_name="cylinder_grasp")
+    motion = PlanStationMotion(scenario)
+    positions, at_grasp = _hold(scenario, motion)
+    assert at_grasp
+    assert np.max(np.linalg.norm(positions - positions[0], axis=1)) < 0.005
+    station = MakeStation(scenario, motion=motion)
+    plant = station.GetSubsystemByName("plant")
+    context = station.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, motion.q0 + 0.01)
+    assert not np.array_equal(plant.GetPositions(plant_context), motion.q0)
+    station.SetRandomContext(context, RandomGenerator(7))  # back at the default: q0
+    np.testing.assert_array_equal(plant.GetPositions(plant_context), motion.q0)
+
+
+def _grasp_problem(name, seed=None):
+    """(scenario, plant, context, arguments of SolveGrasp) for the scenario's grasp (its
+    trial `seed`'s perturbed one if given), as PlanStationMotion poses it."""
+    scenario = LoadScenario(scenario_name=name)
+    if seed is not None:
+        scenario = LoadScenario(scenario_name=name, overrides=trial_overrides(scenario, seed))
+    plant, context = _scenario_plant(scenario)
+    grasp, robot = scenario.grasp, scenario.robot
+    nominal = plant.GetPositions(context)
+    for joint, value in grasp.nominal_positions.items():
+        nominal[plant.GetJointByName(joint).position_start()] = value
+    arguments = dict(
+        object_body=plant.GetBodyByName(scenario.object), fingers=grasp.fingers,
+        contact_points_O=grasp.contact_points, contact_normals_O=grasp.contact_normals,
+        squeeze=grasp.squeeze, pad_alignment=grasp.pad_alignment,
+        hand_direction_W=grasp.hand_direction, hand_alignment=grasp.hand_alignment,
+        link_clearance=grasp.link_clearance, avoid_bodies=[plant.GetBodyByName("table")],
+        nominal=nominal, layout=robot.layout(), hand_root=robot.hand_root,
+        hand_model_instance=plant.GetModelInstanceByName(robot.hand))
+    return scenario, plant, context, arguments
+
+
+def test_the_grasp_ik_returns_the_best_checked_answer_of_all_its_starts():
+    """From more starts (the same first ones, then more perturbed ones) the answer is at
+    least as close to the nominal: the best of all, not the first that converged. Every
+    answer, from any start_seed, meets the grasp's constraints (skin on the contact point,
+    pad aligned); start_seed and attempts are checked."""
+    scenario, plant, context, arguments = _grasp_problem("cylinder_grasp", seed=1)
+    nominal = arguments["nominal"]
+
+    def cost(q):
+        return float(np.sum((q - nominal) ** 2))
+
+    one = SolveGrasp(plant, context, attempts=1, **arguments)
+    many = SolveGrasp(plant, context, attempts=4, **arguments)
+    assert cost(many) <= cost(one) + 1e-9
+    for seed in (0, 1):
+        q = SolveGrasp(plant, context, attempts=3, start_seed=seed, **arguments)
+        plant.SetPositions(context, q)
+        assert np.all(skin_errors(plant, context, scenario) < 2e-4), seed
+        assert np.all(pad_angles(plant, context, scenario)
+                      <= scenario.grasp.pad_alignment + 1e-4), seed
+    for name, value in (("start_seed", -1), ("start_seed", 1.5), ("attempts", 0)):
+        with pytest.raises(ValueError, match=rf"{name} must be an integer >= \d, got "
+                                             rf"{value!r}"):
+            SolveGrasp(plant, context, **{**arguments, name: value})
+
+
+def test_an_unreachable_contact_point_is_named_with_the_fingers_miss():
+    """The fixed hand's thumb cannot reach 1 cm above its grasp's contact point (it reaches
+    no lower than that from the palm, but this is above the sphere): the error names the
+    thumb, the point in W and how far its fingertip stayed, and no other finger. The
+    negative control: the grasp itself is found (test above)."""
+    scenario, plant, context, arguments = _grasp_problem("fixed_hand_grasp")
+    points = np.asarray(arguments["contact_points_O"], dtype=float)
+    points[0, 2] += 0.01
+    X_WO = arguments["object_body"].EvalPoseInWorld(context)
+    p_WC = np.round(X_WO @ points[0], 4).tolist()
+    with pytest.raises(InverseKinematicsError) as error:
+        SolveGrasp(plant, context, **{**arguments, "contact_points_O": points, "attempts": 3})
+    message = str(error.value)
+    assert f"thumb cannot reach its contact point p_WC = {p_WC} m (its fingertip stays " \
+        in message, message
+    assert "index cannot" not in message and "middle cannot" not in message, message
+
+
+def test_the_ik_start_seed_option_sets_solve_grasps_default(request):
+    """pytest --ik-start-seed N (tests/conftest.py) makes N SolveGrasp's default
+    start_seed for the run; without it the default is 0."""
+    option = request.config.getoption("--ik-start-seed")
+    assert SolveGrasp.__kwdefaults__["start_seed"] == (0 if option is None else option)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["cylinder_grasp", "wrench_grasp"])
+def test_every_perturbed_grasp_of_the_trials_plans(name):
+    """The trials' perturbed grasps (trial_overrides: each contact point shifted up to 1 mm
+    along its face) on seeds 0-29 and the held-out 1000-1029: every one plans, and each
+    plan's answer meets its grasp's constraints."""
+    base = LoadScenario(scenario_name=name)
+    failed = []
+    for seed in [*range(30), *range(1000, 1030)]:
+        scenario = LoadScenario(scenario_name=name, overrides=trial_overrides(base, seed))
+        try:
+            q0 = PlanStationMotion(scenario).q0
+        except InverseKinematicsError as error:
+            failed.append((seed, str(error)))
+            continue
+        plant, context = _scenario_plant(scenario)
+        plant.SetPositions(context, q0)
+        assert np.all(skin_errors(plant, context, scenario) < 2e-4), seed
+    assert not failed, failed

@@ -1,13 +1,15 @@
 """The station's motion, planned once from the scenario by inverse kinematics: the grasp
-positions, the arm's trajectory and, for a pivot, the fingers' reference and the planned
-contacts.
+positions, the arm's trajectory (none without an arm) and, for a pivot, the fingers'
+reference and the planned contacts.
 
     motion = PlanStationMotion(scenario)
     diagram = MakeStation(scenario, motion=motion)   # (MakeStation plans it if not given)
 
-Each step gets the part of the scenario it needs (GraspSpec, ArmMotion, PivotSpec); the
-inverse kinematics runs on a copy of the scenario's plant with its SceneGraph, so that
-the grasp can keep the hand's links clear of the object and the table.
+Each step gets the part of the scenario it needs (GraspSpec, ArmMotion, PivotSpec, and
+the robot's names, RobotSpec); the inverse kinematics runs on a copy of the scenario's
+plant with its SceneGraph, so that the grasp can keep the hand's links clear of the object
+and the table. With no arm (robot.arm null: the hand welded in place) only the hand's
+joints move in the grasp's IK and there is no arm trajectory.
 """
 
 from __future__ import annotations
@@ -24,11 +26,10 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from geodex_drake.geometry.pivot import TABLE_NORMAL_W, PivotReference
 from geodex_drake.geometry.planned import PlannedContacts
-from geodex_drake.models.robot import ARM, FLANGE, HAND
-from geodex_drake.station.grasping import InverseKinematicsError, SolveGrasp
 from geodex_drake.models import AddGeodexPlant
-from geodex_drake.station.scenario import ArmMotion, GraspSpec, PivotSpec, Scenario
-
+from geodex_drake.models.taxels import TaxelLayout
+from geodex_drake.station.grasping import InverseKinematicsError, SolveGrasp
+from geodex_drake.station.scenario import ArmMotion, GraspSpec, PivotSpec, RobotSpec, Scenario
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -38,7 +39,7 @@ class StationMotion:
     q0: (nq,) the plant's positions at the start: the object where the models put it,
         the arm and the hand at the grasp [m, rad; quaternions for free bodies].
     arm_trajectory: the arm's joint positions over time [rad, s], in the arm's actuator
-        order (its desired-state input port), starting at q0's.
+        order (its desired-state input port), starting at q0's; None without an arm.
     hand_reference: for a pivot, the hand's joint positions over time [rad, s] in the
         hand's actuator order, which keep the grasp's contacts on the turning object (the
         admittance controller's reference); None otherwise.
@@ -47,7 +48,7 @@ class StationMotion:
     """
 
     q0: np.ndarray
-    arm_trajectory: PiecewisePolynomial
+    arm_trajectory: PiecewisePolynomial | None
     hand_reference: PiecewisePolynomial | None = None
     planned_contacts: PlannedContacts | None = None
 
@@ -60,19 +61,26 @@ class StationMotion:
 
 
 def PlanStationMotion(scenario: Scenario, *, checked: bool = False) -> StationMotion:
-    """The motion of `scenario`: the grasp (grasp), then the arm's trajectory (arm_motion),
-    or for a pivot the turn (pivot) with the fingers' reference and the planned contacts.
-    Raises InverseKinematicsError when no grasp or arm motion is found, and ValueError
-    for a scenario that cannot run (Scenario.check; skipped when `checked`: the caller,
-    e.g. MakeStation, has just checked it)."""
+    """The motion of `scenario`: the grasp (grasp), then the arm's trajectory (arm_motion;
+    none without an arm, scenario.robot.arm null), or for a pivot the turn (pivot) with
+    the fingers' reference and the planned contacts. The robot's parts are looked up by
+    scenario.robot's names, its fingertips by its layout. Raises InverseKinematicsError
+    when no grasp or arm motion is found, and ValueError for a scenario that cannot run
+    (Scenario.check; skipped when `checked`: the caller, e.g. MakeStation, has just
+    checked it; a pivot without an arm needs pivot.arm_fraction 0, nothing turns the
+    hand's base)."""
     if not checked:
         scenario.check()
-    ik = _IkPlant.build(scenario.plant_config, scenario.directives, scenario.object)
+    robot, pivot = scenario.robot, scenario.pivot
+    if robot.arm is None and pivot is not None and pivot.arm_fraction != 0.0:
+        raise ValueError(f"pivot.arm_fraction={pivot.arm_fraction!r} needs an arm to turn the "
+                         f"hand's base, and robot.arm is null; set pivot.arm_fraction to 0")
+    ik = _IkPlant.build(scenario.plant_config, scenario.directives, scenario.object, robot)
     q0 = _grasp_positions(ik, scenario.grasp)
-    if scenario.pivot is None:
-        return StationMotion(q0=q0, arm_trajectory=_arm_trajectory(ik.plant, q0,
-                                                                   scenario.arm_motion))
-    arm, hand, planned = _pivot_motion(ik, q0, scenario.grasp, scenario.pivot,
+    if pivot is None:
+        arm = None if robot.arm is None else _arm_trajectory(ik, q0, scenario.arm_motion)
+        return StationMotion(q0=q0, arm_trajectory=arm)
+    arm, hand, planned = _pivot_motion(ik, q0, scenario.grasp, pivot,
                                        com_O=scenario.object_params.com)
     return StationMotion(q0=q0, arm_trajectory=arm, hand_reference=hand,
                          planned_contacts=planned)
@@ -94,16 +102,21 @@ def _actuated_position_indices(plant, instance) -> np.ndarray:
 
 @dc.dataclass
 class _IkPlant:
-    """A copy of the scenario's plant in its own Diagram with a SceneGraph."""
+    """A copy of the scenario's plant in its own Diagram with a SceneGraph, and the
+    robot's parts in it: the hand, the arm (None: no arm) and the skin's layout."""
 
     diagram: object
     plant: object
     plant_context: object  # the plant's, in the diagram's context
     context: object        # the diagram's (it owns plant_context)
     object_body: object
+    robot: RobotSpec
+    layout: TaxelLayout
+    hand: object
+    arm: object | None
 
     @staticmethod
-    def build(plant_config, directives, object_name: str) -> "_IkPlant":
+    def build(plant_config, directives, object_name: str, robot: RobotSpec) -> "_IkPlant":
         builder = DiagramBuilder()
         plant, _, parser = AddGeodexPlant(builder, plant_config=plant_config)
         ProcessModelDirectives(ModelDirectives(directives=directives), plant, parser)
@@ -111,7 +124,10 @@ class _IkPlant:
         diagram = builder.Build()
         context = diagram.CreateDefaultContext()
         return _IkPlant(diagram, plant, plant.GetMyMutableContextFromRoot(context), context,
-                        GetObjectBody(plant, object_name))
+                        GetObjectBody(plant, object_name), robot, robot.layout(),
+                        GetModelInstance(plant, robot.hand, "robot.hand"),
+                        None if robot.arm is None
+                        else GetModelInstance(plant, robot.arm, "robot.arm"))
 
     def solve_grasp(self, grasp: GraspSpec, q, **options) -> np.ndarray:
         """SolveGrasp for `grasp` from positions q (the object where q has it)."""
@@ -125,8 +141,22 @@ class _IkPlant:
                           contact_normals_O=grasp.contact_normals, squeeze=grasp.squeeze,
                           hand_direction_W=grasp.hand_direction,
                           link_clearance=grasp.link_clearance, avoid_bodies=table,
-                          self_collision_instances=[plant.GetModelInstanceByName(ARM)],
+                          layout=self.layout, hand_root=self.robot.hand_root,
+                          hand_model_instance=self.hand,
+                          self_collision_instances=[] if self.arm is None else [self.arm],
                           **options)
+
+    def flange(self):
+        """The arm's flange frame (an arm is needed)."""
+        return self.plant.GetFrameByName(self.robot.flange, self.arm)
+
+
+def GetModelInstance(plant, name: str, field: str = "model"):
+    """The model instance `name` of plant; ValueError naming `field` if the scenario's
+    models have none."""
+    if not plant.HasModelInstanceNamed(name):
+        raise ValueError(f"{field}={name!r} is not a model instance of the scenario's models")
+    return plant.GetModelInstanceByName(name)
 
 
 def _grasp_positions(ik: _IkPlant, grasp: GraspSpec) -> np.ndarray:
@@ -142,30 +172,29 @@ def _grasp_positions(ik: _IkPlant, grasp: GraspSpec) -> np.ndarray:
     return ik.solve_grasp(grasp, plant.GetPositions(context), nominal=nominal)
 
 
-def _arm_trajectory(plant, q0, arm_motion: ArmMotion) -> PiecewisePolynomial:
+def _arm_trajectory(ik: _IkPlant, q0, arm_motion: ArmMotion) -> PiecewisePolynomial:
     """The arm's joint positions over time: the flange passes through arm_motion's
     offsets from its grasp pose, orientation kept, by IK at each waypoint."""
-    X_WF0 = _flange_pose(plant, q0)
+    X_WF0 = _flange_pose(ik, q0)
     poses = [RigidTransform(X_WF0.rotation(), X_WF0.translation() + np.asarray(offset, float))
              for offset in arm_motion.offsets]
-    return _smooth(arm_motion.times, _arm_positions(plant, q0, poses))
+    return _smooth(arm_motion.times, _arm_positions(ik, q0, poses))
 
 
-def _flange_pose(plant, q) -> RigidTransform:
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    return plant.GetFrameByName(FLANGE, plant.GetModelInstanceByName(ARM)).CalcPoseInWorld(
-        context)
+def _flange_pose(ik: _IkPlant, q) -> RigidTransform:
+    context = ik.plant.CreateDefaultContext()
+    ik.plant.SetPositions(context, q)
+    return ik.flange().CalcPoseInWorld(context)
 
 
-def _arm_positions(plant, q0, flange_poses) -> list[np.ndarray]:
+def _arm_positions(ik: _IkPlant, q0, flange_poses) -> list[np.ndarray]:
     """The arm's joint positions (actuator order) that put the flange at each pose, by IK
     from one pose to the next; q0's where the pose is q0's."""
-    arm = plant.GetModelInstanceByName(ARM)
+    plant = ik.plant
     context = plant.CreateDefaultContext()
-    flange = plant.GetFrameByName(FLANGE, arm)
-    X_WF0 = _flange_pose(plant, q0)
-    arm_q = _actuated_position_indices(plant, arm)
+    flange = ik.flange()
+    X_WF0 = _flange_pose(ik, q0)
+    arm_q = _actuated_position_indices(plant, ik.arm)
     others = np.setdiff1d(np.arange(plant.num_positions()), arm_q)
     columns, previous = [], q0
     for X_WF in flange_poses:
@@ -223,22 +252,26 @@ def _hand_base_motion(pivot: PivotSpec, X_WO0, centre_W, turn) -> RigidTransform
 
 
 def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O):
-    """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle),
-    the fingers' reference (the grasp's contacts kept on the turning object, by IK with
-    the arm on its path) and the planned contacts."""
+    """The pivot's arm trajectory (the flange turns by pivot.arm_fraction of the angle;
+    None without an arm, whose pivot has arm_fraction 0), the fingers' reference (the
+    grasp's contacts kept on the turning object, by IK with the arm on its path) and the
+    planned contacts."""
     plant, object_body = ik.plant, ik.object_body
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q0)
     X_WO0 = object_body.EvalPoseInWorld(context)
-    X_WF0 = _flange_pose(plant, q0)
     times = np.r_[0.0, np.linspace(pivot.times[0], pivot.times[1], pivot.waypoints)]
     reference = pivot.reference()
     turns = reference.angle(times) - pivot.start_angle
     centre_W = X_WO0 @ np.mean(np.asarray(grasp.contact_points, dtype=float), axis=0)
-    arm_columns = _arm_positions(plant, q0, [
-        _hand_base_motion(pivot, X_WO0, centre_W, turn) @ X_WF0 for turn in turns])
-    arm_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(ARM))
-    hand_q = _actuated_position_indices(plant, plant.GetModelInstanceByName(HAND))
+    if ik.arm is None:
+        arm_q, arm_columns = np.zeros(0, dtype=int), [np.zeros(0)] * len(turns)
+    else:
+        X_WF0 = _flange_pose(ik, q0)
+        arm_q = _actuated_position_indices(plant, ik.arm)
+        arm_columns = _arm_positions(ik, q0, [
+            _hand_base_motion(pivot, X_WO0, centre_W, turn) @ X_WF0 for turn in turns])
+    hand_q = _actuated_position_indices(plant, ik.hand)
     hand_columns, q = [], q0.copy()
     for turn, arm_column in zip(turns, arm_columns):
         if pivot.arm_fraction == 1.0:  # the hand's base does it all; the fingers hold
@@ -252,7 +285,7 @@ def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O
                            pad_alignment=pivot.pad_alignment, hand_alignment=np.pi,
                            fixed_position_indices=arm_q, clearance=0.0)
         hand_columns.append(q[hand_q])
-    return (_smooth(times, arm_columns), _smooth(times, hand_columns),
+    return (None if ik.arm is None else _smooth(times, arm_columns), _smooth(times, hand_columns),
             planned_pivot_contacts(pivot, grasp, X_WO0, com_O=com_O))
 
 
