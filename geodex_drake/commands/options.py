@@ -93,6 +93,25 @@ def scenario_file_of(args) -> str | None:
     return str(path.resolve())
 
 
+def CheckScenarioModels(scenario) -> None:
+    """Parses the models of `scenario`'s directives into a plant of its own, so that a file
+    that is missing or does not parse (a file:// URL to a wrong folder, a typo in an SDF)
+    is a ValueError naming the scenario and Drake's message, before anything is planned or
+    simulated (Drake's parser raises RuntimeError, which would end in a traceback)."""
+    from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+    from pydrake.systems.framework import DiagramBuilder
+
+    from geodex_drake.models import AddGeodexPlant
+
+    _, _, parser = AddGeodexPlant(DiagramBuilder(), plant_config=scenario.plant_config)
+    try:
+        ProcessModelDirectives(ModelDirectives(directives=scenario.directives),
+                               parser.plant(), parser)
+    except RuntimeError as error:
+        raise ValueError(f"scenario {scenario.name!r}: its models do not load: "
+                         f"{error}") from None
+
+
 def check_output_folder(path, flag: str) -> None:
     """Raises ValueError naming `flag` unless files can be written in the folder `path`,
     or in the nearest folder above it that exists (the missing ones are made later)."""

@@ -4,7 +4,7 @@ the recording, the plot and the metrics on request."""
 import json
 from pathlib import Path
 
-from geodex_drake.commands.options import (add_meshcat_host_argument,
+from geodex_drake.commands.options import (CheckScenarioModels, add_meshcat_host_argument,
                                            add_scenario_file_argument, add_sensor_argument,
                                            check_output_file, positive_float,
                                            scenario_file_of, seed, start_meshcat)
@@ -77,6 +77,7 @@ def run(args) -> int:
             check_output_file(path, flag)
     scenarios = [LoadScenario(scenario_name=args.scenario, filename=filename, overrides={
         **overrides, **({"feedback": feedback} if feedback else {})}) for feedback in feedbacks]
+    CheckScenarioModels(scenarios[0])  # the runs differ in their feedback only
     results, written = [], []
     for feedback, scenario in zip(feedbacks, scenarios):
         html = _per_run(args.html, feedback, several)

@@ -6,11 +6,12 @@ streams the records to --json, resuming from it. See geodex_drake.experiments.tr
 import sys
 from pathlib import Path
 
-from geodex_drake.commands.options import (add_scenario_file_argument, add_sensor_argument,
+from geodex_drake.commands.options import (CheckScenarioModels, add_scenario_file_argument,
+                                           add_sensor_argument,
                                            check_output_file, check_output_folder,
                                            integer_at_least, positive_float,
                                            scenario_file_of, seed)
-from geodex_drake.station.scenario import overrides_from_assignments
+from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
 from geodex_drake.systems.common import COMPARED_FEEDBACK, FEEDBACK
 from geodex_drake.experiments.trials import BACKENDS, format_trials_summary, run_trials
 
@@ -61,6 +62,8 @@ def run(args) -> int:
         check_output_file(args.json, "--json")
     if args.report:
         check_output_folder(args.report, "--report")
+    CheckScenarioModels(LoadScenario(scenario_name=args.scenario, filename=filename,
+                                     overrides=overrides))
     try:
         document = run_trials(args.scenario, n=args.n, feedbacks=args.feedback,
                               seed=args.seed, overrides=overrides, backend=args.backend,
