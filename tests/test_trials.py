@@ -374,6 +374,8 @@ def test_the_grasp_identity_ignores_float_noise_and_tells_grasps_apart():
     old = [{k: v for k, v in r.items() if k != "q0_sha256"} for r in records]
     assert trials.grasps_digest(document(old)) is None
     assert "grasps:" not in trials.format_trials_summary(document(old))
+    # Nor for trials none of which ran (no grasp found).
+    assert trials.grasps_digest(document([records[2]])) is None
 
 
 def _my_scenarios(folder, name="my_pinch"):

@@ -142,3 +142,4 @@ def test_a_wrong_folder_in_a_file_url_is_a_clear_error(tmp_path):
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert "geodex-drake trials: error: scenario 'box_grasp': its models do not load" in \
         result.stderr
+

@@ -536,9 +536,10 @@ def grasp_identities(document) -> dict[int, list]:
 def grasps_digest(document) -> str | None:
     """One identity of all the trials' grasps: the SHA-256 (hex) of the JSON list of
     [seed, q0_sha256] pairs of grasp_identities, by seed; None if no record has a
-    q0_sha256. Two tables with the same digest started every seed from the same grasp."""
+    q0_sha256 other than None (no trial ran, or records from before it was recorded). Two
+    tables with the same digest started every seed from the same grasp."""
     identities = grasp_identities(document)
-    if not identities:
+    if not any(q0 for found in identities.values() for q0 in found):
         return None
     pairs = [[seed, q0] for seed, found in identities.items() for q0 in found]
     return hashlib.sha256(json.dumps(pairs).encode()).hexdigest()
