@@ -48,7 +48,8 @@ def result(*, touching, sensed=None, non_fingertip=None):
     return ExperimentResult(
         scenario=SCENARIO.name, feedback="estimated", seed=0, fingers=SCENARIO.grasp.fingers,
         hand_fingers=HAND, times=TIMES,
-        non_fingertip_contact=np.zeros(k) if non_fingertip is None else non_fingertip, raw=forces["estimated"].copy(), object_position=np.zeros((k, 3)),
+        non_fingertip_contact=np.zeros(k) if non_fingertip is None else non_fingertip,
+        raw=forces["estimated"].copy(), object_position=np.zeros((k, 3)),
         object_rotation=np.tile(np.eye(3), (k, 1, 1)), hand_position=np.zeros((k, 3)),
         hand_rotation=np.tile(np.eye(3), (k, 1, 1)), planner_status=np.zeros(k),
         estimator_status=np.zeros(k), in_contact=sensed, **forces)
