@@ -130,3 +130,18 @@ def test_bad_arguments_name_themselves():
         RobotContactMonitor(plant, plant.GetBodyByName("link_2"), [hand])
     with pytest.raises(ValueError, match="allowed_bodies must be bodies of the robot"):
         RobotContactMonitor(plant, probe, [hand], [plant.GetBodyByName("table")])
+
+
+def test_the_robot_includes_what_is_welded_to_it_but_not_the_table():
+    from geodex_drake.experiments.run import robot_instances
+    builder = DiagramBuilder()
+    plant, _, _ = AddGeodexPlant(builder, "fr3_allegro_table", plant_config=CONFIG)
+    plant.Finalize()
+    names = {plant.GetModelInstanceName(i) for i in robot_instances(
+        plant, [plant.GetModelInstanceByName("allegro_hand"), plant.GetModelInstanceByName("fr3")])}
+    assert names == {"allegro_hand", "fr3", "allegro_adapter"}  # the plate, not the table
+    fixed = DiagramBuilder()
+    plant, _, _ = AddGeodexPlant(fixed, "allegro_fixed_table", plant_config=CONFIG)
+    plant.Finalize()  # the hand welded to the world: the table stays out
+    assert {plant.GetModelInstanceName(i) for i in robot_instances(
+        plant, [plant.GetModelInstanceByName("allegro_hand")])} == {"allegro_hand"}

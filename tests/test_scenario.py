@@ -461,3 +461,10 @@ def test_a_robot_of_other_fingers_or_no_arm_loads(tmp_path):
     with pytest.raises(ValueError, match=r"robot.taxel_layout: malformed taxel layout file"):
         LoadScenario(scenario_name="wrench_grasp", overrides={"robot": {"taxel_layout":
                                                                         str(layout)}})
+
+
+def test_a_scenario_without_a_description_loads(tmp_path):
+    from geodex_drake.station.scenario import scenario_names
+    path = tmp_path / "mine.yaml"
+    path.write_text("mine: {object: wrench, directives: []}\n")
+    assert scenario_names(path) == {"mine": ""}

@@ -87,9 +87,10 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
 def AddRobotContactMonitor(builder, station, scenario: Scenario) -> RobotContactMonitor:
     """Adds a RobotContactMonitor named CONTACT_MONITOR to `builder` (which holds the
     MakeStation diagram `station` of `scenario`), fed by the station's
-    plant.contact_results: the robot is scenario.robot's arm (if any) and hand, the
-    allowed bodies the fingertips of the grasp's fingers (the bodies of the robot layout's
-    fingertip frames)."""
+    plant.contact_results: the robot is scenario.robot's arm (if any) and hand, and every
+    model instance welded to them that is not welded to the world (the arm's adapter
+    plate, say; not the table), the allowed bodies the fingertips of the grasp's fingers
+    (the bodies of the robot layout's fingertip frames)."""
     plant = station.GetSubsystemByName("plant")
     robot = scenario.robot
     hand = plant.GetModelInstanceByName(robot.hand)
@@ -98,10 +99,24 @@ def AddRobotContactMonitor(builder, station, scenario: Scenario) -> RobotContact
     fingertips = [plant.GetFrameByName(layout.frame_name(finger), hand).body()
                   for finger in scenario.grasp.fingers]
     monitor = builder.AddNamedSystem(CONTACT_MONITOR, RobotContactMonitor(
-        plant, GetObjectBody(plant, scenario.object), instances, fingertips))
+        plant, GetObjectBody(plant, scenario.object), robot_instances(plant, instances),
+        fingertips))
     builder.Connect(station.GetOutputPort("plant.contact_results"),
                     monitor.get_contact_results_input_port())
     return monitor
+
+
+def robot_instances(plant, instances) -> list:
+    """`instances` and the model instances of every body welded to one of their bodies,
+    but those welded to the world (the table): what touches the object as the robot."""
+    world = {int(body.index()) for body in plant.GetBodiesWeldedTo(plant.world_body())}
+    found = {int(instance): instance for instance in instances}
+    for instance in instances:
+        for index in plant.GetBodyIndices(instance):
+            for body in plant.GetBodiesWeldedTo(plant.get_body(index)):
+                if int(body.index()) not in world:
+                    found.setdefault(int(body.model_instance()), body.model_instance())
+    return list(found.values())
 
 
 def _advance(simulator, scenario, progress, start):

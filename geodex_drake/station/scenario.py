@@ -511,7 +511,7 @@ def scenario_names(filename=None) -> dict[str, str]:
 
 
 def _descriptions(entries: dict) -> dict[str, str]:
-    return {name: str(entry.get("description", "")).strip().splitlines()[0]
+    return {name: (str(entry.get("description", "")).strip().splitlines() or [""])[0]
             for name, entry in entries.items() if not name.startswith("_")}
 
 
