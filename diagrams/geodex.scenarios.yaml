@@ -1,4 +1,5 @@
-# The paper's experiments (GeoDEx, section IV) as scenarios for geodex_drake.LoadScenario.
+# The paper's experiments (GeoDEx, section IV) as scenarios for geodex_drake.LoadScenario,
+# and fixed_hand_grasp: the hand alone on a fixed base (no arm), holding an object in the air.
 # Frames: W has z up, the table top surface at z = 0 (models/directives/table.dmd.yaml);
 # grasp contact points and normals are in the object's body frame O (normals into the
 # object). Finger order: thumb, index, middle, ring.
@@ -247,7 +248,7 @@ screwdriver_pivot:
 fixed_hand_grasp:
   description: >-
     The hand alone, welded pointing down over the table (no arm): a 3-finger grasp holds a
-    0.082 kg sphere in the air, 15 cm above the table, against gravity.
+    0.082 kg sphere in the air (its centre 15.5 cm above the table), against gravity.
   plant_config: *fast_plant
   object: sphere
   robot: {arm: null}
@@ -262,7 +263,9 @@ fixed_hand_grasp:
     # side, the index and middle fingertips below, 25 deg either side of the axis.
     contact_points: [[0.0087, 0.0, 0.0287], [-0.0079, -0.0127, -0.026], [-0.0079, 0.0127, -0.026]]
     contact_normals: [[-0.289, 0.0, -0.957], [0.262, 0.423, 0.868], [0.262, -0.423, 0.868]]
-    pad_alignment: 0.5
+    # Pads within 46 deg of the normals: at 0.5 rad the thumb, at the edge of its reach,
+    # missed by a fraction of a millimetre on many of the trials' 1 mm contact shifts.
+    pad_alignment: 0.8
     nominal_positions:
       joint_1: 0.6
       joint_2: 0.5
@@ -276,6 +279,8 @@ fixed_hand_grasp:
       joint_14: 0.5
       joint_15: 0.4
   # No lift (nothing moves the hand): the sphere is judged still in the hand from 1 s on.
+  # The index and middle fingertips below cradle it: the hand's position reference alone
+  # holds it too (feedback none succeeds); a grasp whose fingertips stop short drops it.
   metrics: {convergence_time: 2.0, hold_start: 1.0, lift_end: 5.0, lift_height: 0.0,
             max_rotation: null, max_displacement: 0.002}
   object_params: {mass: 0.082, com: [0, 0, 0], finger_friction: 0.8}
