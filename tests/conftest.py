@@ -61,6 +61,12 @@ def pytest_addoption(parser):
              "the grasp's inverse kinematics; default 0): the tests must pass on any")
 
 
+def pytest_configure(config):
+    seed = config.getoption("--ik-start-seed")
+    if seed is not None and seed < 0:
+        raise pytest.UsageError(f"--ik-start-seed must be an integer >= 0, got {seed}")
+
+
 @pytest.fixture(scope="session", autouse=True)
 def ik_start_seed(request):
     """With --ik-start-seed N, SolveGrasp's default start_seed is N for the session (in
@@ -69,8 +75,6 @@ def ik_start_seed(request):
     if seed is None:
         yield None
         return
-    if seed < 0:
-        raise pytest.UsageError(f"--ik-start-seed must be an integer >= 0, got {seed}")
     from geodex_drake.station.grasping import SolveGrasp
     defaults = SolveGrasp.__kwdefaults__
     saved, defaults["start_seed"] = defaults["start_seed"], seed
