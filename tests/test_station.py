@@ -508,3 +508,13 @@ def test_every_perturbed_grasp_of_the_trials_plans(name):
         plant.SetPositions(context, q0)
         assert np.all(skin_errors(plant, context, scenario) < 2e-4), seed
     assert not failed, failed
+
+
+def test_a_pivot_without_an_arm_must_leave_the_turn_to_the_fingers():
+    """With no arm nothing turns the hand's base: a pivot's arm_fraction other than 0 is
+    an error naming it (before any IK)."""
+    from geodex_drake.station.scenario import RobotSpec
+    scenario = dc.replace(LoadScenario(scenario_name="cube_pivot"), robot=RobotSpec(arm=None))
+    with pytest.raises(ValueError, match=r"pivot.arm_fraction=0.67 needs an arm to turn the "
+                                         r"hand's base, and robot.arm is null"):
+        PlanStationMotion(scenario)
