@@ -67,14 +67,10 @@ def PlanStationMotion(scenario: Scenario, *, checked: bool = False) -> StationMo
     scenario.robot's names, its fingertips by its layout. Raises InverseKinematicsError
     when no grasp or arm motion is found, and ValueError for a scenario that cannot run
     (Scenario.check; skipped when `checked`: the caller, e.g. MakeStation, has just
-    checked it; a pivot without an arm needs pivot.arm_fraction 0, nothing turns the
-    hand's base)."""
+    checked it)."""
     if not checked:
         scenario.check()
     robot, pivot = scenario.robot, scenario.pivot
-    if robot.arm is None and pivot is not None and pivot.arm_fraction != 0.0:
-        raise ValueError(f"pivot.arm_fraction={pivot.arm_fraction!r} needs an arm to turn the "
-                         f"hand's base, and robot.arm is null; set pivot.arm_fraction to 0")
     ik = _IkPlant.build(scenario.plant_config, scenario.directives, scenario.object, robot)
     q0 = _grasp_positions(ik, scenario.grasp)
     if pivot is None:

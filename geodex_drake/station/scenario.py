@@ -399,6 +399,10 @@ class Scenario(FieldsOnly):
                              f"(no arm); leave arm_motion unset")
         if self.pivot is not None:
             self.pivot.check()
+            if self.robot.arm is None and self.pivot.arm_fraction != 0.0:
+                raise ValueError(f"pivot.arm_fraction={self.pivot.arm_fraction!r} needs an arm "
+                                 f"to turn the hand's base, and robot.arm is null; set "
+                                 f"pivot.arm_fraction to 0")
             if self.arm_motion != ArmMotion():
                 raise ValueError(f"arm_motion={self.arm_motion!r} is not used with a pivot (the "
                                  f"arm follows pivot.arm_fraction of the turn); leave arm_motion "
