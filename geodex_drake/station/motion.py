@@ -277,12 +277,23 @@ def _pivot_motion(ik: _IkPlant, q0, grasp: GraspSpec, pivot: PivotSpec, *, com_O
         q[arm_q] = arm_column
         plant.SetPositions(context, q)
         plant.SetFreeBodyPose(context, object_body, turn_about_pivot(reference, X_WO0, turn) @ X_WO0)
-        q = ik.solve_grasp(grasp, plant.GetPositions(context), nominal=q,
-                           pad_alignment=pivot.pad_alignment, hand_alignment=np.pi,
-                           fixed_position_indices=arm_q, clearance=0.0)
+        q = _waypoint_grasp(ik, grasp, plant.GetPositions(context), nominal=q,
+                            pad_alignment=pivot.pad_alignment, hand_alignment=np.pi,
+                            fixed_position_indices=arm_q, clearance=0.0)
         hand_columns.append(q[hand_q])
     return (None if ik.arm is None else _smooth(times, arm_columns), _smooth(times, hand_columns),
             planned_pivot_contacts(pivot, grasp, X_WO0, com_O=com_O))
+
+
+def _waypoint_grasp(ik: _IkPlant, grasp: GraspSpec, q, **options) -> np.ndarray:
+    """A waypoint's grasp along a turn: from the previous waypoint's answer (the nominal)
+    alone first, so that the fingers move continuously along the path and a waypoint
+    costs a few solves; from every start (SolveGrasp's default attempts) only if that
+    finds no answer."""
+    try:
+        return ik.solve_grasp(grasp, q, attempts=1, **options)
+    except InverseKinematicsError:
+        return ik.solve_grasp(grasp, q, **options)
 
 
 def turn_about_pivot(reference: PivotReference, X_WO0: RigidTransform,
