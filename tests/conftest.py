@@ -80,3 +80,40 @@ def ik_start_seed(request):
     saved, defaults["start_seed"] = defaults["start_seed"], seed
     yield seed
     defaults["start_seed"] = saved
+
+
+# The scenario fields a station's motion is planned from (PlanStationMotion reads only these).
+MOTION_FIELDS = ("object", "directives", "plant_config", "grasp", "arm_motion", "robot", "pivot",
+                 "object_params")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def plan_each_motion_once():
+    """MakeStation (and RunExperiment through it) plans each scenario's motion once per test
+    session: the grasp's inverse kinematics solves from every start and costs seconds, and
+    its answer is a function of the motion fields (MOTION_FIELDS) and SolveGrasp's start
+    seed alone; each station gets its own copy. Tests of PlanStationMotion itself call it
+    directly and are not affected."""
+    import copy
+
+    import yaml
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from geodex_drake.station import station
+    from geodex_drake.station.grasping import SolveGrasp
+
+    plan, planned = station.PlanStationMotion, {}
+
+    def plan_once(scenario, *, checked=False):
+        if not checked:
+            scenario.check()
+        fields = yaml.safe_load(yaml_dump_typed(scenario))
+        key = (yaml.safe_dump({name: fields.get(name) for name in MOTION_FIELDS}),
+               SolveGrasp.__kwdefaults__["start_seed"])
+        if key not in planned:
+            planned[key] = plan(scenario, checked=True)
+        return copy.deepcopy(planned[key])
+
+    station.PlanStationMotion = plan_once
+    yield
+    station.PlanStationMotion = plan
