@@ -179,7 +179,7 @@ def test_the_command_prints_table_iii_and_writes_the_records(local_run):
     assert records["estimated", 0]["q0_sha256"] != records["estimated", 1]["q0_sha256"]
 
 
-def test_a_rerun_runs_only_the_missing_trials(local_run, tmp_path, monkeypatch):
+def test_a_rerun_runs_only_the_missing_trials(local_run, tmp_path, monkeypatch, request):
     _, original, document = local_run
     path = tmp_path / "resumed.json"
     deleted = document["feedback"]["raw"]["records"].pop(1)  # as if killed before it ended
@@ -200,8 +200,13 @@ def test_a_rerun_runs_only_the_missing_trials(local_run, tmp_path, monkeypatch):
     for key in before:
         if key != ("raw", 1):
             assert after[key] == before[key]  # kept as they were, wall time included
-    # run again in this process, the trial gives the spawned worker's metrics
-    assert _metrics(after["raw", 1]) == _metrics(deleted)
+    # run again in this process, the trial gives the spawned worker's metrics (with
+    # --ik-start-seed this process's IK has other starts than the worker's, and may find
+    # another grasp: then only the record's form is compared)
+    if request.config.getoption("--ik-start-seed") in (None, 0):
+        assert _metrics(after["raw", 1]) == _metrics(deleted)
+    else:
+        assert set(after["raw", 1]) == set(deleted)
     assert json.loads(path.read_text()) == resumed
     trials.run_trials("wrench_grasp", n=2, seed=3, overrides=SHORT_OVERRIDES, workers=1,
                       json_path=path, progress=False)
