@@ -861,6 +861,18 @@ def _flexed_index(hand_plant):
     return hand_plant.GetPositionsAndVelocities(plant_context), J_hand
 
 
+
+def _press_index(controller, context, x) -> np.ndarray:
+    """Fixes the controller's inputs for the index finger's planned force alone (index and
+    middle touching, nothing observed, the plant at x); returns the desired forces."""
+    desired = np.zeros(12)
+    desired[3:6] = [1.0, 0.2, -0.3]
+    controller.get_desired_forces_input_port().FixValue(context, desired)
+    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
+    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
+    controller.get_plant_state_input_port().FixValue(context, x)
+    return desired
+
 def test_feedforward_is_J_transpose_f_des_of_the_grasping_fingers(hand_plant):
     """hand_actuation = sum over the touching fingers of J_i^T f_des,i [N*m], once two
     fingers of the grasp touch; zero for a finger that does not touch, zero while only
@@ -907,12 +919,7 @@ def test_normal_error_acts_along_the_sensed_normals_on_what_can_change(hand_plan
     controller = AdmittanceController(hand_plant, params=AdmittanceParams(
         error="normal", stiffness=25.0))
     context = controller.CreateDefaultContext()
-    desired = np.zeros(12)
-    desired[3:6] = [1.0, 0.2, -0.3]
-    controller.get_desired_forces_input_port().FixValue(context, desired)
-    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
-    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
-    controller.get_plant_state_input_port().FixValue(context, x)
+    _press_index(controller, context, x)
     controller.get_observable_input_port().FixValue(context, P.ravel())
     with pytest.raises(RuntimeError, match="needs the contact_normals_W input"):
         controller.joint_step(context)
@@ -1243,12 +1250,7 @@ def test_the_controller_answers_its_first_eval_as_after_one_update(hand_plant):
     x, J = _flexed_index(hand_plant)
     controller = AdmittanceController(hand_plant, params=AdmittanceParams(error="full"))
     context = controller.CreateDefaultContext()
-    desired = np.zeros(12)
-    desired[3:6] = [1.0, 0.2, -0.3]
-    controller.get_desired_forces_input_port().FixValue(context, desired)
-    controller.get_observed_forces_input_port().FixValue(context, np.zeros(12))
-    controller.get_in_contact_input_port().FixValue(context, [0, 1, 1, 0])
-    controller.get_plant_state_input_port().FixValue(context, x)
+    desired = _press_index(controller, context, x)
     state, actuation = _first_eval_then_update(controller, context, [
         controller.get_hand_desired_state_output_port(),
         controller.get_hand_actuation_output_port()])
