@@ -919,7 +919,7 @@ def test_normal_error_acts_along_the_sensed_normals_on_what_can_change(hand_plan
     controller = AdmittanceController(hand_plant, params=AdmittanceParams(
         error="normal", stiffness=25.0))
     context = controller.CreateDefaultContext()
-    _press_index(controller, context, x)
+    desired = _press_index(controller, context, x)
     controller.get_observable_input_port().FixValue(context, P.ravel())
     with pytest.raises(RuntimeError, match="needs the contact_normals_W input"):
         controller.joint_step(context)
