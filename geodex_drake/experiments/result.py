@@ -158,10 +158,11 @@ class ExperimentResult:
 
     def record(self) -> dict:
         """The run's identity and metrics, for JSON: q0_sha256 is positions_sha256(q0),
-        the grasp the run started from (None without q0)."""
+        the grasp the run started from (None without q0). A metric that is a dict (a
+        hardware run's "hardware" figures) is kept as it is."""
         return {"scenario": self.scenario, "feedback": self.feedback, "seed": self.seed,
                 "q0_sha256": None if self.q0 is None else positions_sha256(self.q0),
-                **{key: (v if v is None or isinstance(v, bool) else float(v))
+                **{key: (v if v is None or isinstance(v, (bool, dict)) else float(v))
                    for key, v in self.metrics.items()},
                 "wall_time_s": self.wall_time_s,
                 "real_time_factor": float(self.times[-1] / self.wall_time_s)

@@ -79,7 +79,7 @@ def RunExperiment(scenario: Scenario, *, meshcat=None, progress: bool = True,
             WriteStaticHtml(meshcat, html, camera_position=camera_position,
                             camera_target=camera_target)
     data = {name: log.FindLog(context) for name, log in logs.items()}
-    result = _make_result(scenario, station.GetSubsystemByName("plant"), data, wall)
+    result = result_from_logs(scenario, station.GetSubsystemByName("plant"), data, wall)
     result.metrics = grasp_metrics(result, scenario)
     return result
 
@@ -91,7 +91,15 @@ def AddRobotContactMonitor(builder, station, scenario: Scenario) -> RobotContact
     model instance welded to them that is not welded to the world (the arm's adapter
     plate, say; not the table), the allowed bodies the fingertips of the grasp's fingers
     (the bodies of the robot layout's fingertip frames)."""
-    plant = station.GetSubsystemByName("plant")
+    return AddPlantContactMonitor(builder, station.GetSubsystemByName("plant"),
+                                  station.GetOutputPort("plant.contact_results"), scenario)
+
+
+def AddPlantContactMonitor(builder, plant, contact_results, scenario: Scenario
+                           ) -> RobotContactMonitor:
+    """AddRobotContactMonitor's monitor on `plant` (finalized, of `scenario`) fed by the
+    output port `contact_results` (its contact results), for a diagram whose plant is not
+    inside a station (the hardware simulation's)."""
     robot = scenario.robot
     hand = plant.GetModelInstanceByName(robot.hand)
     instances = [hand] + ([] if robot.arm is None else [plant.GetModelInstanceByName(robot.arm)])
@@ -101,8 +109,7 @@ def AddRobotContactMonitor(builder, station, scenario: Scenario) -> RobotContact
     monitor = builder.AddNamedSystem(CONTACT_MONITOR, RobotContactMonitor(
         plant, GetObjectBody(plant, scenario.object), robot_instances(plant, instances),
         fingertips))
-    builder.Connect(station.GetOutputPort("plant.contact_results"),
-                    monitor.get_contact_results_input_port())
+    builder.Connect(contact_results, monitor.get_contact_results_input_port())
     return monitor
 
 
@@ -138,7 +145,12 @@ def _advance(simulator, scenario, progress, start):
         sys.stderr.write("\n")
 
 
-def _make_result(scenario, plant, data, wall) -> ExperimentResult:
+def result_from_logs(scenario, plant, data, wall) -> ExperimentResult:
+    """The ExperimentResult of a run of `scenario` on `plant` (the finalized plant whose
+    state was logged) from `data`, the VectorLogs by LOGGED_PORTS key (their "desired" is
+    what the controller got) and "non_fingertip_contact" (the RobotContactMonitor's
+    max_contact_force); wall: the run's wall-clock time [s]. Its metrics are left to the
+    caller (grasp_metrics)."""
     times = data["desired"].sample_times()
     k = len(times)
     hand_fingers = scenario.robot.layout().fingers
