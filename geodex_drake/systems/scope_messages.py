@@ -29,7 +29,7 @@ QUATERNION_NORM_TOLERANCE = 1e-6
 def utime_of(time: float) -> int:
     """A message's utime: `time` [s] in whole microseconds, rounded to the nearest (a
     context time of 0.003 s, held as 0.0029999..., is 3000 us, not 2999)."""
-    return int(round(1e6 * float(time)))
+    return round(1e6 * float(time))
 
 
 def check_sizes(sizes, reserved=()) -> dict[str, int]:
