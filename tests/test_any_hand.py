@@ -69,7 +69,9 @@ def expected_port_sizes(num_fingers: int, plant, hand) -> dict:
                  plant_state=plant.num_positions() + plant.num_velocities(),
                  hand_reference_state=2 * num_hand_joints,
                  hand_desired_state=2 * num_hand_joints, hand_actuation=num_hand_joints,
-                 actuation=plant.num_actuators())
+                 hand_position_command=num_hand_joints, hold=1,
+                 hand_state=plant.num_multibody_states(hand), actuation=plant.num_actuators(),
+                 state=plant.num_positions() + plant.num_velocities())
     return sizes
 
 

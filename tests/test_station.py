@@ -17,7 +17,8 @@ from geodex_drake.station.scenario import LoadScenario, scenario_names
 from geodex_drake.station.station import MakeStation
 
 SUBSYSTEMS = {"plant", "scene_graph", "tactile_sensor", "force_estimator", "force_planner",
-              "admittance_controller", "raw_forces", "object_pose", "gravity_compensation"}
+              "admittance_controller", "raw_forces", "object_pose", "gravity_compensation",
+              "robot_model", "tactile_contacts"}
 OUTPUT_PORTS = {
     "plant.state", "plant.body_poses", "plant.contact_results", "scene_graph.query",
     "tactile_sensor.taxel_forces", "tactile_sensor.finger_forces",
@@ -113,12 +114,16 @@ def test_station_builds_with_named_subsystems_and_ports(name):
     prior = (estimator, estimator.get_prior_forces_input_port().get_index())
     plan = (planner, planner.get_desired_forces_output_port().get_index())
     assert diagram.connection_map()[prior] == plan
-    # Both estimators know which fingertips the sensor reports saturated.
+    # Both estimators know which fingertips the sensor reports saturated: its flags pass
+    # through the robot interface to the tactile contacts.
     sensor = diagram.GetSubsystemByName("tactile_sensor")
+    contacts = diagram.GetSubsystemByName("tactile_contacts")
+    assert diagram.connection_map()[(contacts, contacts.get_saturated_input_port().get_index())] \
+        == (sensor, sensor.get_saturated_output_port().get_index())
     for name in ("force_estimator", "raw_forces"):
         system = diagram.GetSubsystemByName(name)
         assert diagram.connection_map()[(system, system.get_saturated_input_port().get_index())] \
-            == (sensor, sensor.get_saturated_output_port().get_index()), name
+            == (contacts, contacts.get_saturated_output_port().get_index()), name
     # The default context, and a random one, start at the grasp: each finger's skin on its
     # contact point; the hand's desired positions there too, the arm's reference at q0.
     diagram_context = diagram.CreateDefaultContext()

@@ -1297,7 +1297,8 @@ def test_add_geodex_control_gives_every_system_the_hand_s_fingers():
                   "prior_forces_W": 9, "taxel_forces": 3 * layout.num_taxels,
                   "observable_W": 81, "true_contact_forces_W": 9, "true_finger_forces": 3}
     checked = {key: size for key, size in sizes.items() if key[1] in per_finger}
-    assert len({name for name, _ in checked}) == 5  # sensor, 2 estimators, planner, controller
+    # the sensor, the tactile contacts, 2 estimators, the planner, the controller
+    assert len({name for name, _ in checked}) == 6
     assert checked == {key: per_finger[key[1]] for key in checked}
     gravity = systems.gravity_compensation
     assert gravity is not None and gravity.get_name() == "gravity_compensation"

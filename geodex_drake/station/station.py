@@ -7,8 +7,9 @@ that exports its signals as named output ports.
     builder.AddSystem(station)
     log = LogVectorOutput(station.GetOutputPort("force_planner.desired_forces_W"), builder, 0.01)
 
-Subsystems by name: plant, scene_graph, tactile_sensor, object_pose, force_estimator,
-raw_forces, force_planner, admittance_controller, gravity_compensation, arm_trajectory
+Subsystems by name: plant, scene_graph, tactile_sensor, object_pose (the simulated robot's
+side), robot_model, tactile_contacts, force_estimator, raw_forces, force_planner,
+admittance_controller (the controller's, station.control), gravity_compensation, arm_trajectory
 (with an arm), for a pivot hand_reference, and pivot_tracker when it tracks (and, with
 Meshcat, the visualizers).
 """
@@ -57,14 +58,10 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
     if motion is None:
         motion = PlanStationMotion(scenario, checked=True)
     builder = DiagramBuilder()
-    plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
-    ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
-    SetFingertipContact(plant, scene_graph, scenario.fingertip_contact)
-    SetHandGains(plant, scenario.hand_gains, hand=scenario.robot.hand)
-    plant.Finalize()
-    _check_motion(motion, plant, scenario.robot.arm)
-    plant.SetDefaultPositions(motion.q0)
-    systems = _add_control(builder, plant, scene_graph, scenario, motion)
+    plant, scene_graph = AddStationPlant(builder, scenario, motion)
+    systems = AddGeodexControl(builder, plant, **controller_arguments(plant, scenario, motion),
+                               tactile=scenario.tactile, scene_graph=scene_graph,
+                               gravity_compensation=True)
     added = [plant, scene_graph, *systems.named().values(),
              *_add_references(builder, plant, systems, scenario.robot, motion)]
     if meshcat is not None:
@@ -80,23 +77,39 @@ def MakeStation(scenario: Scenario, *, meshcat=None,
     return diagram
 
 
-def _add_control(builder, plant, scene_graph, scenario: Scenario, motion: StationMotion):
-    """AddGeodexControl for the scenario's robot, grasp and systems, with the gravity
-    compensation (of the arm and the hand alike)."""
+def AddStationPlant(builder, scenario: Scenario, motion: StationMotion):
+    """Adds the scenario's plant and SceneGraph to `builder`: its directives, the fingertips'
+    contact model and the hand's PD gains, finalized, with motion.q0 as its default
+    positions (ValueError unless `motion` fits the plant). Returns (plant, scene_graph)."""
+    plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=scenario.plant_config)
+    ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+    SetFingertipContact(plant, scene_graph, scenario.fingertip_contact)
+    SetHandGains(plant, scenario.hand_gains, hand=scenario.robot.hand)
+    plant.Finalize()
+    _check_motion(motion, plant, scenario.robot.arm)
+    plant.SetDefaultPositions(motion.q0)
+    return plant, scene_graph
+
+
+def controller_arguments(plant, scenario: Scenario, motion: StationMotion) -> dict:
+    """AddGeodexController's keyword arguments for the scenario's robot, object, grasp and
+    systems, on `plant` (the simulated plant, or the controller's model of it: the same
+    directives)."""
     object_body = GetObjectBody(plant, scenario.object)
-    layout, pivot = scenario.robot.layout(), scenario.pivot
+    layout, pivot, robot = scenario.robot.layout(), scenario.pivot, scenario.robot
     X_WO0 = None if pivot is None else object_body.EvalPoseInWorld(plant.CreateDefaultContext())
-    return AddGeodexControl(
-        builder, plant, object_body=object_body, object_params=scenario.object_params,
-        tactile=scenario.tactile, estimator=scenario.estimator, planner=scenario.planner,
+    return dict(
+        object_body=object_body, object_params=scenario.object_params,
+        estimator=scenario.estimator, planner=scenario.planner,
         admittance=scenario.admittance, layout=layout, hand_fingers=layout.fingers,
         fingers=list(scenario.grasp.fingers),
-        hand_model_instance=GetModelInstance(plant, scenario.robot.hand, "robot.hand"),
+        hand_model_instance=GetModelInstance(plant, robot.hand, "robot.hand"),
+        arm_model_instance=(None if robot.arm is None
+                            else GetModelInstance(plant, robot.arm, "robot.arm")),
         feedback=scenario.feedback, effort_check=scenario.effort_check,
-        planned_contacts=motion.planned_contacts, scene_graph=scene_graph,
+        planned_contacts=motion.planned_contacts,
         pivot=None if pivot is None else pivot.reference(),
-        pivot_tracking=None if pivot is None else pivot.tracking, X_WO0=X_WO0,
-        gravity_compensation=True)
+        pivot_tracking=None if pivot is None else pivot.tracking, X_WO0=X_WO0)
 
 
 def _add_references(builder, plant, systems, robot, motion: StationMotion) -> list:

@@ -117,8 +117,10 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
         - hand_reference_state (optional)
         - observable_W (for error "normal" and "observable")
         - contact_normals_W (for error "normal")
+        - hold (optional)
         output_ports:
         - hand_desired_state
+        - hand_position_command
         - hand_actuation
 
     desired_forces_W, observed_forces_W: (3 n,) forces ON the object at each finger in W
@@ -137,9 +139,14 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
         Not used with "full".
     contact_normals_W: (3 n,) the sensed unit normals (tactile_sensor.contact_normals_W),
         for "normal".
+    hold: (1,) optional; > 0.5 (an input went stale, StaleInputs): the update keeps q_d
+        and the feed-forward torques are zero, so the hand holds its positions and commands
+        no force until it is 0.5 or less again.
     hand_desired_state: (2 n_hand,) [q_d; v_d] in the hand's actuator order, for
         plant.get_desired_state_input_port(hand) [rad, rad/s]; v_d = 0 without a
         reference.
+    hand_position_command: (n_hand,) q_d alone [rad]: the robot interface's hand command
+        (the Allegro's PD has no velocity reference).
     hand_actuation: (n_hand,) the feed-forward joint torques sum_i J_i^T f_des,i over
         the touching fingers of the grasp once two touch (zero before, and with
         params.feedforward off), in the hand's actuator order, for
@@ -193,6 +200,7 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
         self._reference = self.DeclareVectorInputPort("hand_reference_state", 2 * n_hand)
         self._observable = self.DeclareVectorInputPort("observable_W", (3 * n) ** 2)
         self._normals = self.DeclareVectorInputPort("contact_normals_W", 3 * n)
+        self._hold = self.DeclareVectorInputPort("hold", 1)
         self._n_hand = n_hand
         # The state is the desired state [q_d; v_d] (v_d = 0 without a reference); q_d
         # holds the plant's default positions until it starts (_started 1: the measured
@@ -203,6 +211,10 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self._declare_update(self._params.period, self._update)
         self._output = self._declare_state_output("hand_desired_state", self._desired_state)
+        self._position_command = self.DeclareVectorOutputPort(
+            "hand_position_command", n_hand, lambda context, output: output.SetFromVector(
+                self._held(context, self._desired_state)[:n_hand]),
+            prerequisites_of_calc={self.all_sources_ticket()})
         self._actuation = self._declare_state_output("hand_actuation", self._actuation_state)
 
     # Port getters.
@@ -213,7 +225,9 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
     def get_hand_reference_state_input_port(self): return self._reference
     def get_observable_input_port(self): return self._observable
     def get_contact_normals_input_port(self): return self._normals
+    def get_hold_input_port(self): return self._hold
     def get_hand_desired_state_output_port(self): return self._output
+    def get_hand_position_command_output_port(self): return self._position_command
     def get_hand_actuation_output_port(self): return self._actuation
 
     @property
@@ -315,7 +329,18 @@ class AdmittanceController(UpdatedOutputs, LeafSystem):
         JJ = J @ J.T + p.damping ** 2 * np.eye(3)
         return J.T @ np.linalg.solve(JJ, p.compliance * e)
 
+    def holding(self, context) -> bool:
+        """True while the hold input (connected) is above 0.5."""
+        return self._hold.HasValue(context) and self._hold.Eval(context)[0] > 0.5
+
     def _update(self, context, discrete_state):
+        if self.holding(context):
+            discrete_state.get_mutable_vector(self._desired_state).SetFromVector(
+                np.r_[self.desired_positions(context), np.zeros(self._n_hand)])
+            discrete_state.get_mutable_vector(self._actuation_state).SetFromVector(
+                np.zeros(self._n_hand))
+            discrete_state.get_mutable_vector(self._started).SetFromVector([1.0])
+            return
         step_limit = self._params.max_joint_speed * self._params.period
         step, tau = self._control(context)
         dq = np.clip(step, -step_limit, step_limit)
