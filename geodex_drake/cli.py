@@ -16,6 +16,10 @@ _SUBCOMMANDS = {
     "bench": ("geodex_drake.commands.bench", "benchmarks with JSON output"),
     "show-model": ("geodex_drake.commands.show_model",
                    "write a Meshcat picture of the hand on the arm over the table"),
+    "hardware-sim": ("geodex_drake.commands.hardware_sim",
+                     "simulate the robot on an LCM bus, for a `controller` process"),
+    "controller": ("geodex_drake.commands.controller",
+                   "run the controller against a robot on an LCM bus (`hardware-sim`'s)"),
 }
 
 

@@ -170,3 +170,36 @@ def add_sensor_argument(parser) -> None:
                              "and the thumb's total reading saturates at 2 N with 4 of its "
                              "42 taxels dead: the paper's failures); default: the "
                              "scenario's (hardware)")
+
+
+def add_lcm_url_arguments(parser) -> None:
+    """--lcm-url URL and --allow-remote: the LCM bus of `hardware-sim` and `controller`."""
+    from geodex_drake.station.hardware import DEFAULT_LCM_URL
+    parser.add_argument("--lcm-url", default=DEFAULT_LCM_URL, metavar="URL",
+                        help=f"the LCM bus (default {DEFAULT_LCM_URL}: multicast with ttl 0, "
+                             f"nothing leaves this machine; memq:// or udpm:// with ttl=0)")
+    parser.add_argument("--allow-remote", action="store_true",
+                        help="accept an --lcm-url whose messages may leave this machine "
+                             "(udpm with ttl > 0): anyone on the network can then read and "
+                             "send the robot's messages (a warning says so)")
+
+
+def lcm_url_of(args) -> str:
+    """args.lcm_url, checked (station.hardware.check_local_lcm_url): a ValueError naming
+    --lcm-url unless it keeps the messages on this machine or --allow-remote is given;
+    with --allow-remote, a URL that does not is accepted with a warning on stderr."""
+    from geodex_drake.station.hardware import check_local_lcm_url
+    try:
+        return check_local_lcm_url(args.lcm_url)
+    except ValueError as error:
+        if not args.allow_remote:
+            raise ValueError(f"--lcm-url {args.lcm_url!r}: {error} (--allow-remote accepts "
+                             f"a URL whose messages leave this machine)") from None
+    try:
+        url = check_local_lcm_url(args.lcm_url, allow_remote=True)
+    except ValueError as error:
+        raise ValueError(f"--lcm-url {args.lcm_url!r}: {error}") from None
+    sys.stderr.write(f"warning: --lcm-url {url}: its messages may leave this machine; anyone "
+                     f"who receives them can read and command the robot\n")
+    sys.stderr.flush()
+    return url
