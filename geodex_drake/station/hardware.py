@@ -47,9 +47,11 @@ from geodex_drake.station.motion import (GetModelInstance, GetObjectBody, PlanSt
                                          StationMotion)
 from geodex_drake.station.scenario import Scenario
 from geodex_drake.station.station import AddStationPlant, controller_arguments
-from geodex_drake.systems.allegro_lcm import (ALLEGRO_PERIOD, AllegroCommandReceiver,
-                                              AllegroCommandSender, AllegroStatusReceiver,
-                                              AllegroStatusSender)
+from geodex_drake.geometry.checks import choice
+from geodex_drake.systems.allegro_lcm import (ALLEGRO_PERIOD, ALLEGRO_TORQUE_CAPS,
+                                              AllegroCommandReceiver, AllegroCommandSender,
+                                              AllegroStatusReceiver, AllegroStatusSender,
+                                              allegro_order)
 from geodex_drake.systems.common import FEEDBACK
 from geodex_drake.systems.gravity_compensation import GravityCompensation
 from geodex_drake.systems.motion_capture import (AddMotionCaptureNoise, MotionCapture,
@@ -67,6 +69,20 @@ DEFAULT_LCM_URL = "udpm://239.241.129.92:20185?ttl=0"
 ARM_PERIOD = 0.001  # [s] the FR3's control loop: its status and our position commands
 POSE_FIELDS = {"pose": 7}  # [x, y, z, qw, qx, qy, qz] of X_WO [m]
 FEEDBACK_CODES = {name: float(code) for code, name in enumerate(FEEDBACK)}
+# The hand's feed-forward torque caps: "allegro", the real hand's (ALLEGRO_TORQUE_CAPS, the
+# ROS v4 driver's PWM caps); "model", the simulated model's effort limits (those the
+# one-process station's hand has).
+TORQUE_CAPS = ("allegro", "model")
+
+
+def hand_torque_caps(plant, hand, which: str = "allegro") -> np.ndarray:
+    """The hand's torque caps in the hardware's joint order [N*m] (TORQUE_CAPS)."""
+    choice("hand_torque_caps", which, TORQUE_CAPS)
+    if which == "allegro":
+        return ALLEGRO_TORQUE_CAPS.copy()
+    limits = np.array([plant.get_joint_actuator(index).effort_limit()
+                       for index in plant.GetJointActuatorIndices(hand)])
+    return limits[allegro_order(hand_joint_names(plant, hand))]
 
 
 def check_local_lcm_url(url: str, *, allow_remote: bool = False) -> str:
@@ -139,12 +155,13 @@ class HardwareSim:
 
 def AddHardwareSim(builder, scenario: Scenario, lcm, *, motion: StationMotion | None = None,
                    hand_timeout: float | None = 0.1, arm_timeout: float = 0.05,
-                   motion_capture: MotionCaptureParams | None = None) -> HardwareSim:
+                   motion_capture: MotionCaptureParams | None = None,
+                   torque_caps: str = "allegro") -> HardwareSim:
     """The simulated robot on `lcm`: the scenario's plant (the robot at motion.q0), the
     tactile sensor model, a motion capture of the object (MotionCapture, the paper's
     accuracy by default) and the drivers: the Allegro's (AllegroCommandReceiver: holds its
     last command, and drops the feed-forward torque when commands stop for hand_timeout
-    [s]; None never), the FR3's (pydrake's Panda systems, position mode; the arm holds its
+    [s], None never; it refuses a torque above hand_torque_caps(torque_caps)), the FR3's (pydrake's Panda systems, position mode; the arm holds its
     last command, and arm_command_stale reports commands older than arm_timeout [s], as
     drake-franka-driver's expiry), and both robots' gravity compensation (the FR3's
     controller does its own; the Allegro's ROS PD does not, docs/hardware.md). It publishes
@@ -171,8 +188,8 @@ def AddHardwareSim(builder, scenario: Scenario, lcm, *, motion: StationMotion | 
         hand_model_instance=hand, arm_model_instance=arm, layout=layout,
         hand_fingers=layout.fingers, scene_graph=scene_graph,
         object_pose=mocap.get_pose_output_port())
-    driver, hand_subscriber, hand_publisher = _add_hand_driver(builder, plant, hand, lcm,
-                                                               hand_timeout)
+    driver, hand_subscriber, hand_publisher = _add_hand_driver(
+        builder, plant, hand, lcm, hand_timeout, hand_torque_caps(plant, hand, torque_caps))
     publishers = [hand_publisher]
     arm_subscriber = arm_stale = None
     if arm is not None:
@@ -221,12 +238,13 @@ def PublishRobotStatus(sim: HardwareSim, root_context) -> None:
         publisher.ForcedPublish(publisher.GetMyContextFromRoot(root_context))
 
 
-def _add_hand_driver(builder, plant, hand, lcm, timeout):
+def _add_hand_driver(builder, plant, hand, lcm, timeout, caps):
     """The simulated Allegro: commands in, the PD's desired state and the feed-forward
     torque to the plant, the status out every ALLEGRO_PERIOD."""
     joints = hand_joint_names(plant, hand)
     subscriber, driver = _subscribe(builder, lcm, "hand_command", lcmt_allegro_command,
-                                    AllegroCommandReceiver(joints, timeout=timeout),
+                                    AllegroCommandReceiver(joints, timeout=timeout,
+                                                           torque_caps=caps),
                                     name="allegro_driver")
     positions = builder.AddSystem(_position_selector(plant, hand))
     builder.Connect(plant.get_state_output_port(hand), positions.get_input_port())
@@ -289,15 +307,16 @@ class LcmController:
 
 
 def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion | None = None,
-                     stale_after: float = 0.1) -> LcmController:
+                     stale_after: float = 0.1, torque_caps: str = "allegro") -> LcmController:
     """The GeoDEx controller on `lcm`, as the `controller` process runs it: the receivers of
     the robot's messages as the robot interface (RobotOutputs), AddGeodexController on a
     model of the scenario's plant (MakeModelPlant: it knows the models and the plan, never
     the plant's state), the arm's planned motion as FR3 position commands, and the hand's
     commands and the controller's status out. While an input has not changed for
     stale_after [s] (or has not come yet), `hold` is 1: the hand holds its positions and
-    commands no force (AdmittanceController's hold). scenario.feedback is the force fed
-    back. Add one LcmInterfaceSystem(lcm) to `builder` for it."""
+    commands no force (AdmittanceController's hold). The feed-forward torques are clipped
+    to hand_torque_caps(torque_caps), and flagged (AllegroCommandSender's torque_clipped).
+    scenario.feedback is the force fed back. Add one LcmInterfaceSystem(lcm) to `builder` for it."""
     scenario.check()
     motion = PlanStationMotion(scenario, checked=True) if motion is None else motion
     plant = MakeModelPlant(scenario, motion)
@@ -344,7 +363,8 @@ def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion 
                                   **controller_arguments(plant, scenario, motion))
     controller = systems.admittance_controller
     period = scenario.admittance.period
-    _publish(builder, lcm, "hand_command", lcmt_allegro_command, AllegroCommandSender(joints),
+    _publish(builder, lcm, "hand_command", lcmt_allegro_command, AllegroCommandSender(
+        joints, torque_caps=hand_torque_caps(plant, hand, torque_caps)),
              [controller.get_hand_position_command_output_port(),
               controller.get_hand_actuation_output_port()], period)
     if motion.hand_reference is not None:
