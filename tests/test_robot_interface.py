@@ -128,21 +128,27 @@ def test_stale_inputs_flag_a_message_that_stops_changing():
     context = watch.CreateDefaultContext()
     state = context.get_mutable_discrete_state()
 
-    def step(t, tactile_utime, pose_utime):
+    def step(t, tactile, pose):
+        """Inputs at time t (a message, or a utime for one), the outputs, then an update."""
         context.SetTime(t)
-        watch.get_input_port(0).FixValue(context, AbstractValue.Make(_scope(tactile_utime)))
-        watch.get_input_port(1).FixValue(context, AbstractValue.Make(_scope(pose_utime)))
+        for port, value in zip((0, 1), (tactile, pose)):
+            message = value if isinstance(value, lcmt_scope) else _scope(value)
+            watch.get_input_port(port).FixValue(context, AbstractValue.Make(message))
+        outputs = (watch.get_stale_output_port().Eval(context).tolist(),
+                   watch.get_hold_output_port().Eval(context)[0])
         state.SetFrom(watch.EvalUniquePeriodicDiscreteUpdate(context))
-        return (watch.get_stale_output_port().Eval(context).tolist(),
-                watch.get_hold_output_port().Eval(context)[0])
+        return outputs
 
     assert watch.names == ("tactile", "pose")
-    assert step(0.0, 0, 0) == ([1.0, 1.0], 1.0)          # nothing has come: stale, hold
-    assert step(0.01, 10_000, 10_000) == ([0.0, 0.0], 0.0)
-    for k in range(2, 6):                                 # the pose keeps coming
-        assert step(0.01 * k, 10_000, 10_000 * k)[1] == 0.0
-    assert step(0.07, 10_000, 70_000) == ([1.0, 0.0], 1.0)   # tactile silent for 0.06 s
-    assert step(0.08, 80_000, 80_000) == ([0.0, 0.0], 0.0)   # it is back
+    # Nothing has come (the subscribers' empty messages): stale, hold.
+    assert step(0.0, lcmt_scope(), lcmt_scope()) == ([1.0, 1.0], 1.0)
+    assert step(0.01, lcmt_scope(), lcmt_scope()) == ([1.0, 1.0], 1.0)
+    # The robot's first messages, stamped t = 0: fresh at once.
+    assert step(0.02, 0, 0) == ([0.0, 0.0], 0.0)
+    for k in range(3, 7):                                 # the pose keeps coming
+        assert step(0.01 * k, 0, 10_000 * k)[1] == 0.0
+    assert step(0.08, 0, 80_000) == ([1.0, 0.0], 1.0)     # tactile silent for 0.06 s
+    assert step(0.09, 90_000, 90_000) == ([0.0, 0.0], 0.0)  # it is back
     with pytest.raises(ValueError, match="stale_after"):
         StaleInputs({"tactile": lcmt_scope()}, stale_after=0.0)
 

@@ -11,8 +11,11 @@ class StaleInputs(LeafSystem):
     """Watches LCM messages (any type with a `utime` field, e.g. the LcmSubscriberSystem
     outputs of the robot's status, the tactile readings and the object's pose): an input
     is stale when its utime has not changed for longer than `stale_after` [s] of this
-    system's time, or before its first message. `hold` asks the controller to stop
-    commanding force (AdmittanceController's hold input) while any input is stale.
+    system's time, or before its first message (the subscriber's default, an empty
+    message). A message whose utime differs from the last one the state holds is fresh at
+    once (the outputs read the inputs), so a message that has come before the first update
+    counts at t = 0. `hold` asks the controller to stop commanding force
+    (AdmittanceController's hold input) while any input is stale.
 
     .. pydrake_system::
         name: StaleInputs
@@ -35,6 +38,7 @@ class StaleInputs(LeafSystem):
         self._stale_after = positive("stale_after", stale_after)
         positive("period", period)
         self._names = tuple(messages)
+        self._empty = [message.encode() for message in messages.values()]
         self._inputs = [self.DeclareAbstractInputPort(name, AbstractValue.Make(message))
                         for name, message in messages.items()]
         n = len(self._inputs)
@@ -58,19 +62,29 @@ class StaleInputs(LeafSystem):
     def get_hold_output_port(self): return self._hold
 
     def _utimes(self, context) -> np.ndarray:
-        return np.array([float(port.Eval(context).utime) for port in self._inputs])
+        """Each input's utime [us], -1 while it holds the subscriber's empty message."""
+        utimes = []
+        for port, empty in zip(self._inputs, self._empty):
+            message = port.Eval(context)
+            present = message.utime != 0 or message.encode() != empty
+            utimes.append(float(message.utime) if present else -1.0)
+        return np.array(utimes)
 
-    def _update(self, context, discrete_state):
+    def _changed_times(self, context) -> np.ndarray:
+        """When each input's utime last changed [s] (-inf: never), the inputs now included."""
         utimes = self._utimes(context)
         last = context.get_discrete_state(self._last).value()
         changed = context.get_discrete_state(self._changed).value().copy()
-        new = (utimes != last) & (utimes > 0)
-        changed[new] = context.get_time()
+        changed[(utimes != last) & (utimes >= 0)] = context.get_time()
+        return utimes, changed
+
+    def _update(self, context, discrete_state):
+        utimes, changed = self._changed_times(context)
         discrete_state.get_mutable_vector(self._last).SetFromVector(utimes)
         discrete_state.get_mutable_vector(self._changed).SetFromVector(changed)
 
     def _stale_flags(self, context) -> np.ndarray:
-        changed = context.get_discrete_state(self._changed).value()
+        _, changed = self._changed_times(context)
         return (context.get_time() - changed > self._stale_after).astype(float)
 
     def _calc_stale(self, context, output):
