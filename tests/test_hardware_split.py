@@ -265,11 +265,13 @@ def test_the_controller_holds_when_the_tactile_readings_stop(wrench):
     cut[0] = True
     run_to(END)
     stale = _value(controller.stale, brain)
-    assert stale[tactile] == 1.0 and np.delete(stale, tactile).tolist() == [0.0] * (len(names) - 1)
+    assert stale[tactile] == 1.0
+    assert np.delete(stale, tactile).tolist() == [0.0] * (len(names) - 1)
     assert _value(controller.hold, brain)[0] == 1.0
     # Held: from a command period after the hold rose (the tactile input is stale_after
     # old), no torque, and the same positions in every command.
-    held = [c for c in commands if c.utime >= 1e6 * (CUT + 0.1 + 2 * scenario.admittance.period)]
+    start = CUT + 0.1 + 2 * scenario.admittance.period  # 0.1: AddLcmController's stale_after
+    held = [c for c in commands if c.utime >= 1e6 * start]
     assert len(held) >= 10
     assert all(np.all(np.asarray(c.joint_torque) == 0.0) for c in held)
     for command in held[1:]:
@@ -356,27 +358,44 @@ def _split(tmp_path, sim_arguments=(), controller_arguments=(), *, kill_after=No
 NOMINAL_HZ = {"ALLEGRO_STATUS": 1 / ALLEGRO_PERIOD, "ALLEGRO_COMMAND": 100.0,
               "PANDA_STATUS": 1000.0, "PANDA_COMMAND": 1000.0, "GEODEX_TACTILE": 100.0,
               "GEODEX_OBJECT_POSE": 120.0, "GEODEX_CONTROLLER_STATUS": 100.0}
+# The 1 kHz channels lose messages on udpm: DrakeLcm keeps one queued message per
+# subscription (Drake issue 15234), so at most one per channel is handled per step.
+FAST = ("PANDA_STATUS", "PANDA_COMMAND")
 
 
+@pytest.mark.slow  # about 80 s: the two processes at SPLIT_RATE, then the two references
 def test_two_processes_judge_as_the_one_process_run(tmp_path):
-    from geodex_drake.experiments.hardware import HARDWARE_KEYS
+    """The split in two processes succeeds where the one-process station does (the same
+    seed), and its true force error is within 0.1 N of the split in one process (the same
+    diagrams, on one clock: what the bus and the two clocks change) and within 0.25 N of
+    the station's (the split draws the sensor's errors in another order and adds the
+    motion capture's noise)."""
+    from geodex_drake.experiments.hardware import HARDWARE_KEYS, RunSplitInOneProcess
     from geodex_drake.experiments.run import RunExperiment
     from geodex_drake.station.scenario import LoadScenario
 
     record = _split(tmp_path)
-    one = RunExperiment(LoadScenario(scenario_name="wrench_grasp", overrides={
-        "sensor": "paper", "random_seed": 0, "feedback": "estimated"}), progress=False)
+    scenario = LoadScenario(scenario_name="wrench_grasp", overrides={
+        "sensor": "paper", "random_seed": 0, "feedback": "estimated"})
+    station = RunExperiment(scenario, progress=False)
+    one_process = RunSplitInOneProcess(scenario)
     assert record["feedback"] == "estimated" and record["judged"] is True
-    assert record["success"] == one.success
-    assert abs(record["force_error_true_N"] - one.metrics["force_error_true_N"]) <= 0.1
+    assert record["success"] == station.success == one_process.success
+    error = record["force_error_true_N"]
+    assert abs(error - one_process.metrics["force_error_true_N"]) <= 0.1
+    assert abs(error - station.metrics["force_error_true_N"]) <= 0.25
     hardware = record["hardware"]
     assert set(HARDWARE_KEYS) <= set(hardware)
+    assert hardware["realtime_rate"] == pytest.approx(float(SPLIT_RATE), rel=0.05)
     assert set(hardware["rates_hz"]) == set(CHANNELS.values())
     for channel, rate in hardware["rates_hz"].items():  # on the wall clock
-        assert rate == pytest.approx(NOMINAL_HZ[channel] * hardware["realtime_rate"],
-                                     rel=0.25), channel
+        expected = NOMINAL_HZ[channel] * hardware["realtime_rate"]
+        if channel in FAST:
+            assert 0.2 * expected < rate < 1.05 * expected, channel
+        else:
+            assert rate == pytest.approx(expected, rel=0.1), channel
     delay = hardware["tactile_to_command_ms"]
-    assert delay["count"] >= 100 and 0 < delay["median"] <= delay["p99"] < 100
+    assert delay["count"] >= 400 and 0 < delay["median"] <= delay["p99"] < 100
     driver = hardware["hand_driver"]
     assert driver["refused"] == 0 and driver["accepted"] >= 700  # 100 Hz for 8 s
     assert driver["expired_at_end"] is False  # the controller outlasts the robot

@@ -9,24 +9,30 @@ tests), judged as RunExperiment judges the one-process station.
 The clocks. The simulated robot starts at t = 0 and waits there (wall clock), publishing
 its status (hand, arm, tactile readings, object pose) every WAIT_PUBLISH_PERIOD, until the
 controller's first hand command arrives; only then does its simulated time run, paced to
-the wall clock. The controller waits for the robot's first hand status, tactile reading and
-object pose (and arm status) before it starts its own clock at 0 and sends that first
-command. So both clocks start together, the robot's later by one message's latency and
-the robot's reaction to it (about a millisecond on this machine's loopback), and the
-controller's trajectories (the arm's motion, a pivot's reference) line up with the
-scenario's windows (metrics.convergence_time, hold_start, lift_end) on the robot's clock,
-which the run is judged on, as in RunExperiment. The clocks stay together only while both
-processes keep up with the wall clock: RunHardwareSim measures its own real-time rate and
-says so on stderr when it falls behind. The robot's status messages of the wait carry
-utime 0, which the controller's stale-input check does not count as a message
-(StaleInputs): the controller holds (no force) until the first status of the running
-robot, one status period after the start.
+the wall clock at its realtime_rate. The controller waits for the robot's first hand
+status, tactile reading and object pose (and arm status) before it starts its own clock at
+0, paced at its realtime_rate (give both sides the same), and sends that first command. So
+both clocks start together, the robot's later by one message's latency and the robot's
+reaction to it, and the controller's trajectories (the arm's motion, a pivot's reference)
+line up with the scenario's windows (metrics.convergence_time, hold_start, lift_end) on
+the robot's clock, which the run is judged on, as in RunExperiment. The clocks stay
+together only while both processes keep up with their rate (on a slow machine, a rate
+below 1 for both): RunHardwareSim measures its own real-time rate and says so on stderr
+when it falls behind. The robot's status messages of the wait carry utime 0, which the
+controller's stale-input check does not count as a message (StaleInputs): the controller
+holds (no force) until the first status of the running robot, one status period after the
+start.
 
 The bus's figures (result.metrics["hardware"], HARDWARE_KEYS): the rate of every channel,
 from the arrival times of the messages (the robot's own come back to it, on udpm and memq
 alike), and the delay from a tactile reading to the hand command it causes: the
 controller's status echoes the utime of the tactile message its update used, and the delay
-is the time that status arrived less the time that tactile message arrived.
+is the time that status arrived less the time that tactile message arrived. An arrival is
+a message handled, and on udpm DrakeLcm keeps one waiting message per subscription (the
+oldest; Drake issue 15234), so that a channel published faster than a process handles its
+messages (once per simulator step) loses the others: the rates are those the systems
+receive, and the 1 kHz arm channels (PANDA_STATUS, PANDA_COMMAND) come out below their
+publishers' rate on a busy machine.
 """
 
 from __future__ import annotations
@@ -271,8 +277,8 @@ def RunHardwareSim(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
           failure=f"no hand command on {channel} at {url} within {wait_timeout:g} s: is the "
                   f"controller running (geodex-drake controller {scenario.name} --lcm-url "
                   f"'{url}')?")
-    sys.stderr.write(f"hardware-sim: the controller's first hand command arrived on {channel}: "
-                     f"running\n")
+    sys.stderr.write(f"hardware-sim: the controller's first hand command arrived on "
+                     f"{channel}: running\n")
     sys.stderr.flush()
     monitor.start()
     wall, achieved = _run_paced(simulator, scenario.duration, realtime_rate, progress,
@@ -291,16 +297,18 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     at realtime_rate (1: real time; give the robot's, RunHardwareSim's, so that the two
     clocks keep together on a machine too slow for real time) for `duration` [s] (default
     scenario.duration + 1 s, to outlast the robot, whose clock starts a message later).
-    Prints the channels it publishes and subscribes to
-    on stderr, one line each, and, with `progress`, its time as it goes.
+    Prints the channels it publishes and subscribes to on stderr, one line each, and, with
+    `progress`, its time as it goes.
 
     Returns a summary: feedback, duration_s, realtime_rate (achieved), hand_commands and
-    arm_commands (the messages it sent, counted as they came back on the bus; arm None
-    without an arm), held_s (how long it held, commanding no force, because an input was
-    stale [s], to LOG_PERIOD), stale_s ({input: how long it was stale [s]}), rates_hz
-    ({channel: Hz} of every channel). Raises NoAnswerError (a RuntimeError) naming the
-    missing channels and the URL if the robot does not answer within wait_timeout;
-    ValueError for bad arguments."""
+    arm_commands (the messages it sent, counted as they came back on the bus, which loses
+    some of the 1 kHz arm commands: the module's docstring; arm None without an arm),
+    held_s (how long it held, commanding no force, because an input was stale [s], to
+    LOG_PERIOD: the start, before the robot's first running status, and the time after the
+    robot stopped included), stale_s ({input: how long it was stale [s]}), rates_hz
+    ({channel: Hz} of every channel, as ChannelMonitor.rates_hz). Raises NoAnswerError (a
+    RuntimeError) naming the missing channels and the URL if the robot does not answer
+    within wait_timeout; ValueError for bad arguments."""
     url = check_local_lcm_url(lcm_url, allow_remote=allow_remote)
     wait_timeout = _positive("wait_timeout", wait_timeout)
     realtime_rate = _positive("realtime_rate", realtime_rate)
@@ -363,7 +371,8 @@ def RunSplitInOneProcess(scenario: Scenario, *, lcm_url: str = "memq://",
     lcm = DrakeLcm(url)
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    sim = _AddLoggedHardwareSim(builder, scenario, lcm, motion=motion, hand_timeout=hand_timeout)
+    sim = _AddLoggedHardwareSim(builder, scenario, lcm, motion=motion,
+                                hand_timeout=hand_timeout)
     AddLcmController(builder, scenario, lcm, motion=motion)
     diagram = builder.Build()
     simulator = Simulator(diagram)
