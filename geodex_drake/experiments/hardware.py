@@ -18,10 +18,9 @@ line up with the scenario's windows (metrics.convergence_time, hold_start, lift_
 the robot's clock, which the run is judged on, as in RunExperiment. The clocks stay
 together only while both processes keep up with their rate (on a slow machine, a rate
 below 1 for both): RunHardwareSim measures its own real-time rate and says so on stderr
-when it falls behind. The robot's status messages of the wait carry utime 0, which the
-controller's stale-input check does not count as a message (StaleInputs): the controller
-holds (no force) until the first status of the running robot, one status period after the
-start.
+when it falls behind. The waiting robot's status (stamped t = 0) is fresh for the
+controller's stale-input check (StaleInputs) at its start, and the running robot's follows
+within a status period.
 
 The bus's figures (result.metrics["hardware"], HARDWARE_KEYS): the rate of every channel,
 from the arrival times of the messages (the robot's own come back to it, on udpm and memq
@@ -304,8 +303,7 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     arm_commands (the messages it sent, counted as they came back on the bus, which loses
     some of the 1 kHz arm commands: the module's docstring; arm None without an arm),
     held_s (how long it held, commanding no force, because an input was stale [s], to
-    LOG_PERIOD: the start, before the robot's first running status, and the time after the
-    robot stopped included), stale_s ({input: how long it was stale [s]}), rates_hz
+    LOG_PERIOD: the time after the robot stopped included), stale_s ({input: how long it was stale [s]}), rates_hz
     ({channel: Hz} of every channel, as ChannelMonitor.rates_hz). Raises NoAnswerError (a
     RuntimeError) naming the missing channels and the URL if the robot does not answer
     within wait_timeout; ValueError for bad arguments."""
