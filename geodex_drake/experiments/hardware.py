@@ -120,7 +120,7 @@ class ChannelMonitor:
         if key == "tactile":
             self._tactile.setdefault(int(message.utime), now)
         elif message.size > 0 and math.isfinite(message.value[_ECHO]):
-            echo = int(round(1e6 * message.value[_ECHO]))
+            echo = round(1e6 * message.value[_ECHO])
             if echo in self._tactile and echo not in self._delays:
                 self._delays[echo] = now - self._tactile[echo]
 
@@ -144,7 +144,7 @@ class ChannelMonitor:
         if not len(delays):
             return {"median": None, "p99": None, "count": 0}
         return {"median": float(np.median(delays)), "p99": float(np.percentile(delays, 99)),
-                "count": int(len(delays))}
+                "count": len(delays)}
 
 
 @dc.dataclass
@@ -205,7 +205,7 @@ def feedback_of_code(code) -> str:
     """The feedback a controller reports by its code (FEEDBACK's index: 0 estimated, 1
     raw, 2 none); "unknown" for any other (-1: nothing received)."""
     code = float(code)
-    index = int(round(code)) if math.isfinite(code) else -1
+    index = round(code) if math.isfinite(code) else -1
     return FEEDBACK[index] if 0 <= index < len(FEEDBACK) and index == code else "unknown"
 
 
