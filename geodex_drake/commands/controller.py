@@ -27,10 +27,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--wait", type=positive_float, default=120.0, metavar="SECONDS",
                         help="how long to wait for the robot's first messages (wall clock; "
                              "default 120)")
-    parser.add_argument("--realtime-rate", type=positive_float, default=1.0, metavar="R",
-                        help="its seconds per wall-clock second (default 1); give the "
-                             "robot's (`hardware-sim --realtime-rate`) so that the clocks keep "
-                             "together on a machine too slow for real time")
+    parser.add_argument("--realtime-rate", type=positive_float, default=None, metavar="R",
+                        help="pace its clock at R seconds per wall-clock second (the robot "
+                             "must keep R too); default: follow the robot's clock, the time "
+                             "stamped on its hand status, so that the clocks keep together "
+                             "whatever either machine's speed")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 

@@ -49,7 +49,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake import lcmt_scope
+from drake import lcmt_allegro_status, lcmt_scope
 
 from geodex_drake.experiments.metrics import grasp_metrics
 from geodex_drake.experiments.result import ExperimentResult
@@ -287,15 +287,20 @@ def RunHardwareSim(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
 
 def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
                   wait_timeout: float = 120.0, duration: float | None = None,
-                  realtime_rate: float = 1.0, progress: bool = True,
+                  realtime_rate: float | None = None, progress: bool = True,
                   allow_remote: bool = False) -> dict:
     """Runs the controller of `scenario` (AddLcmController, with scenario.feedback) against
     a robot on the LCM bus `lcm_url` (RunHardwareSim's, or a robot's). Waits, at most
     wait_timeout [s] of wall clock, for the robot's first hand status, tactile reading and
-    object pose (and arm status, with an arm), then starts its clock at 0 and runs paced
-    at realtime_rate (1: real time; give the robot's, RunHardwareSim's, so that the two
-    clocks keep together on a machine too slow for real time) for `duration` [s] (default
-    scenario.duration + 1 s, to outlast the robot, whose clock starts a message later).
+    object pose (and arm status, with an arm), then starts its clock at 0 and runs for
+    `duration` [s] (default scenario.duration + 1 s, to outlast the robot, whose clock
+    starts a message later). Its clock follows the robot's (realtime_rate None, the
+    default): it advances to the time stamped on the robot's newest hand status (less that
+    of the first one), as Drake's LcmDrivenLoop does, so that the two clocks keep together
+    whatever either machine's speed; while no hand status comes for longer than the stale
+    inputs' limit (0.1 s), it runs on the wall clock, so that the silence is seen as stale
+    inputs (it holds). With realtime_rate R it is paced at R instead (the robot must then
+    keep R too: give the robot's).
     Prints the channels it publishes and subscribes to on stderr, one line each, and, with
     `progress`, its time as it goes.
 
@@ -309,7 +314,8 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     within wait_timeout; ValueError for bad arguments."""
     url = check_local_lcm_url(lcm_url, allow_remote=allow_remote)
     wait_timeout = _positive("wait_timeout", wait_timeout)
-    realtime_rate = _positive("realtime_rate", realtime_rate)
+    if realtime_rate is not None:
+        realtime_rate = _positive("realtime_rate", realtime_rate)
     duration = scenario.duration + 1.0 if duration is None else _positive("duration", duration)
     scenario.check()
     lcm = DrakeLcm(url)
@@ -319,6 +325,7 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     hold = LogVectorOutput(controller.hold, builder, LOG_PERIOD)
     stale = LogVectorOutput(controller.stale, builder, LOG_PERIOD)
     monitor = ChannelMonitor(lcm, CHANNELS)
+    clock = RobotClock(lcm)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -338,8 +345,11 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     sys.stderr.write("controller: the robot answered on every channel: running\n")
     sys.stderr.flush()
     monitor.start()
-    _, achieved = _run_paced(simulator, duration, realtime_rate, progress,
-                             f"[{scenario.name} controller {scenario.feedback}]")
+    label = f"[{scenario.name} controller {scenario.feedback}]"
+    if realtime_rate is None:
+        achieved = _run_on_robot_clock(simulator, lcm, clock, duration, progress, label)
+    else:
+        _, achieved = _run_paced(simulator, duration, realtime_rate, progress, label)
     held = hold.FindLog(context).data()
     stale_flags = stale.FindLog(context).data()
     has_arm = "arm_status" in subscribers
@@ -434,6 +444,54 @@ def _wait(lcm, done, timeout, *, publish, failure) -> None:
         until = min(deadline, now + WAIT_PUBLISH_PERIOD)
         while not done() and time.perf_counter() < until:
             lcm.HandleSubscriptions(max(1, int(1000 * (until - time.perf_counter()))))
+
+
+class RobotClock:
+    """The robot's clock as its hand status messages (ALLEGRO_STATUS) stamp it: the newest
+    utime received, less the first one after start() [s], and the wall time of its arrival.
+    Fed wherever `lcm`'s subscriptions are handled."""
+
+    def __init__(self, lcm):
+        self._first = self._newest = None
+        self._arrived = time.perf_counter()
+        lcm.Subscribe(CHANNELS["hand_status"], self._handle)
+
+    def _handle(self, data) -> None:
+        try:
+            utime = lcmt_allegro_status.decode(data).utime
+        except ValueError:
+            return  # an undecodable message stamps nothing
+        if self._first is None:
+            self._first = utime
+        if self._newest is None or utime >= self._newest:  # (a waiting robot repeats 0)
+            self._newest, self._arrived = utime, time.perf_counter()
+
+    def now(self) -> tuple[float, float]:
+        """(the robot's time since its first status [s], wall seconds since it was stamped)."""
+        if self._newest is None:
+            return 0.0, time.perf_counter() - self._arrived
+        return 1e-6 * (self._newest - self._first), time.perf_counter() - self._arrived
+
+
+def _run_on_robot_clock(simulator, lcm, clock: RobotClock, duration, progress, label,
+                        silence: float = 0.1) -> float:
+    """Advances `simulator` to `duration` [s] following the robot's clock (RunController);
+    after `silence` [s] of wall clock without a newer status, on the wall clock. Returns
+    the achieved real-time rate."""
+    start = time.perf_counter()
+    t, reported = simulator.get_context().get_time(), 0
+    while t < duration:
+        lcm.HandleSubscriptions(1)
+        robot, since = clock.now()
+        target = robot if since < silence else robot + since
+        if target > t:
+            t = min(duration, target)
+            simulator.AdvanceTo(t)
+        if progress and int(10 * t / duration) > reported:
+            reported = int(10 * t / duration)
+            sys.stderr.write(f"{label} t = {t:5.2f} / {duration:.2f} s (on the robot's clock)\n")
+            sys.stderr.flush()
+    return t / max(time.perf_counter() - start, 1e-9)
 
 
 def _run_paced(simulator, duration, rate, progress, label) -> tuple[float, float]:

@@ -181,13 +181,15 @@ def AddHardwareSim(builder, scenario: Scenario, lcm, *, motion: StationMotion | 
     mocap = builder.AddNamedSystem("motion_capture",
                                    MotionCapture(plant, object_body, motion_capture))
     builder.Connect(plant.get_body_poses_output_port(), mocap.get_body_poses_input_port())
-    AddMotionCaptureNoise(builder, mocap)
     layout = robot.layout()
     simulated = AddSimulatedRobot(
         builder, plant, object_body=object_body, tactile=scenario.tactile,
         hand_model_instance=hand, arm_model_instance=arm, layout=layout,
         hand_fingers=layout.fingers, scene_graph=scene_graph,
         object_pose=mocap.get_pose_output_port())
+    # After the sensor's random sources, so that a seed draws the sensor's errors as the
+    # one-process station does (Diagram.SetRandomContext seeds them in order).
+    AddMotionCaptureNoise(builder, mocap)
     driver, hand_subscriber, hand_publisher = _add_hand_driver(
         builder, plant, hand, lcm, hand_timeout, hand_torque_caps(plant, hand, torque_caps))
     publishers = [hand_publisher]

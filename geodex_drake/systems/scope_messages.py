@@ -48,6 +48,9 @@ def check_sizes(sizes, reserved=()) -> dict[str, int]:
     return {name: int(size) for name, size in sizes.items()}
 
 
+MEMORY_PERIOD = 0.005  # [s] how often a receiver examines the message it holds (LastValidInput)
+
+
 class LastValidInput:
     """A LeafSystem mix-in: one abstract input (a message) whose outputs use its value when
     it is valid and otherwise the last valid one (zeros and `received` 0 before any).
@@ -60,9 +63,11 @@ class LastValidInput:
     The subclass gives `_examine(value)`: the valid value as a vector of `value_size`
     numbers, None for "nothing yet" (the subscriber's default message, refused silently),
     or a string saying what is wrong (logged); and `_key(value)`: a vector of `key_size`
-    numbers that tells messages apart (a message's utime). A per-step (and forced) discrete
-    update keeps the last valid value and logs one line per refused message (per distinct
-    key), so a refused message held by the subscriber is logged once.
+    numbers that tells messages apart (a message's utime). A periodic (every
+    MEMORY_PERIOD) and forced discrete update keeps the last valid value and logs one line
+    per refused message (per distinct key), so a refused message held by the subscriber is
+    logged once. (Periodic, not per step: a Python callback at every step of a fast
+    simulation cost a third of its time; the consumers read every 10 ms.)
     """
 
     def _declare_last_valid(self, port, key_size: int, value_size: int) -> None:
@@ -72,7 +77,7 @@ class LastValidInput:
         self._examined = port
         self._key_size, self._value_size = key_size, value_size
         self._memory = self.DeclareDiscreteState(2 + key_size + value_size)
-        self.DeclarePerStepDiscreteUpdateEvent(self._remember)
+        self.DeclarePeriodicDiscreteUpdateEvent(MEMORY_PERIOD, 0.0, self._remember)
         self.DeclareForcedDiscreteUpdateEvent(self._remember)
         self._current_cache = self.DeclareCacheEntry(
             "the current value", ValueProducer(

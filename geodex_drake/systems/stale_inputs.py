@@ -31,7 +31,7 @@ class StaleInputs(LeafSystem):
     `period` [s].
     """
 
-    def __init__(self, messages: dict, *, stale_after: float = 0.1, period: float = 0.001):
+    def __init__(self, messages: dict, *, stale_after: float = 0.1, period: float = 0.005):
         super().__init__()
         if not messages:
             raise ValueError(f"messages must name one or more inputs, got {messages!r}")
