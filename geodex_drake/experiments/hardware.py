@@ -515,8 +515,8 @@ def _run_paced(simulator, duration, rate, progress, label) -> tuple[float, float
     achieved = float(simulator.get_actual_realtime_rate())
     if achieved < SLOW_FRACTION * rate:
         sys.stderr.write(f"{label} this machine did not keep up: {achieved:.2f}x real time "
-                         f"for a target of {rate:.2f}x (the two processes' clocks drift "
-                         f"apart by the difference)\n")
+                         f"for a target of {rate:.2f}x (a controller on the robot's clock "
+                         f"follows; one paced on the wall clock drifts apart)\n")
         sys.stderr.flush()
     return wall, achieved
 

@@ -11,8 +11,8 @@ The channels (CHANNELS) and their messages:
 
     ALLEGRO_STATUS   lcmt_allegro_status  robot -> controller, every 3 ms (the Allegro's CAN loop)
     ALLEGRO_COMMAND  lcmt_allegro_command controller -> robot, every admittance update
-    PANDA_STATUS     lcmt_panda_status    robot -> controller, every 1 ms (the FR3's loop)
-    PANDA_COMMAND    lcmt_panda_command   controller -> robot, position mode, every 1 ms
+    PANDA_STATUS     lcmt_panda_status    robot -> controller, every 2 ms (ARM_PERIOD)
+    PANDA_COMMAND    lcmt_panda_command   controller -> robot, position mode, every 2 ms
     GEODEX_TACTILE   lcmt_scope           robot -> controller, every tactile period
     GEODEX_OBJECT_POSE lcmt_scope         motion capture -> controller, every frame
     GEODEX_CONTROLLER_STATUS lcmt_scope   controller -> anyone (the simulator logs it)
@@ -47,7 +47,7 @@ from geodex_drake.station.motion import (GetModelInstance, GetObjectBody, PlanSt
                                          StationMotion)
 from geodex_drake.station.scenario import Scenario
 from geodex_drake.station.station import AddStationPlant, controller_arguments
-from geodex_drake.geometry.checks import choice
+from geodex_drake.geometry.checks import choice, positive
 from geodex_drake.systems.allegro_lcm import (ALLEGRO_PERIOD, ALLEGRO_TORQUE_CAPS,
                                               AllegroCommandReceiver, AllegroCommandSender,
                                               AllegroStatusReceiver, AllegroStatusSender,
@@ -66,7 +66,11 @@ CHANNELS = {"hand_status": "ALLEGRO_STATUS", "hand_command": "ALLEGRO_COMMAND",
             "controller_status": "GEODEX_CONTROLLER_STATUS"}
 # UDP multicast with ttl=0: the messages never leave this machine.
 DEFAULT_LCM_URL = "udpm://239.241.129.92:20185?ttl=0"
-ARM_PERIOD = 0.001  # [s] the FR3's control loop: its status and our position commands
+# [s] the arm's status and position commands: the simulated plant's step (2 ms), not the
+# real FR3's 1 kHz loop, since a message between two plant steps changes nothing in the
+# simulation and every message costs the receiving simulation a state update (a real FR3
+# wants 1 kHz commands: AddLcmController's arm_period).
+ARM_PERIOD = 0.002
 POSE_FIELDS = {"pose": 7}  # [x, y, z, qw, qx, qy, qz] of X_WO [m]
 FEEDBACK_CODES = {name: float(code) for code, name in enumerate(FEEDBACK)}
 # The hand's feed-forward torque caps: "allegro", the real hand's (ALLEGRO_TORQUE_CAPS, the
@@ -309,7 +313,8 @@ class LcmController:
 
 
 def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion | None = None,
-                     stale_after: float = 0.1, torque_caps: str = "allegro") -> LcmController:
+                     stale_after: float = 0.1, torque_caps: str = "allegro",
+                     arm_period: float = ARM_PERIOD) -> LcmController:
     """The GeoDEx controller on `lcm`, as the `controller` process runs it: the receivers of
     the robot's messages as the robot interface (RobotOutputs), AddGeodexController on a
     model of the scenario's plant (MakeModelPlant: it knows the models and the plan, never
@@ -318,7 +323,9 @@ def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion 
     stale_after [s] (or has not come yet), `hold` is 1: the hand holds its positions and
     commands no force (AdmittanceController's hold). The feed-forward torques are clipped
     to hand_torque_caps(torque_caps), and flagged (AllegroCommandSender's torque_clipped).
-    scenario.feedback is the force fed back. Add one LcmInterfaceSystem(lcm) to `builder` for it."""
+    scenario.feedback is the force fed back. arm_period [s]: how often the arm's position
+    is commanded (ARM_PERIOD; 0.001 for a real FR3's 1 kHz loop). Add one
+    LcmInterfaceSystem(lcm) to `builder` for it."""
     scenario.check()
     motion = PlanStationMotion(scenario, checked=True) if motion is None else motion
     plant = MakeModelPlant(scenario, motion)
@@ -379,7 +386,7 @@ def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion 
                                         TrajectorySource(motion.arm_trajectory))
         _publish(builder, lcm, "arm_command", lcmt_panda_command, PandaCommandSender(
             plant.num_positions(arm), PandaControlMode.kPosition),
-            [source.get_output_port()], ARM_PERIOD, cpp=True)
+            [source.get_output_port()], positive("arm_period", arm_period), cpp=True)
     _publish_status(builder, lcm, scenario, motion, systems, stale, tactile, period)
     return LcmController(systems=systems, hold=stale.get_hold_output_port(),
                          stale=stale.get_stale_output_port(), stale_names=stale.names,
