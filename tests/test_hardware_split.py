@@ -23,13 +23,15 @@ from geodex_drake.commands.options import lcm_url_of
 from geodex_drake.experiments.hardware import (ChannelMonitor, feedback_of_code,
                                                hand_driver_figures)
 from geodex_drake.experiments.run import LOG_PERIOD
-from geodex_drake.station.hardware import CHANNELS, DEFAULT_LCM_URL, check_local_lcm_url
+from geodex_drake.station.hardware import (ARM_PERIOD, CHANNELS, DEFAULT_LCM_URL,
+                                           check_local_lcm_url)
 from geodex_drake.systems.allegro_lcm import ALLEGRO_PERIOD
 
 PROCESS_TIMEOUT = 240  # [s] of wall clock for any one subprocess
-# The two processes run at this real-time rate, both: slow enough that this machine keeps
-# up with it while other work runs, so that their clocks stay together.
-SPLIT_RATE = "0.25"
+# The robot runs at this real-time rate: slow enough that this machine keeps up with it
+# while other work runs, so that the kill lands in the hold; the controller follows the
+# robot's clock (its default).
+SPLIT_RATE = "0.5"
 
 
 # -- the bus's URL ----------------------------------------------------------------------
@@ -330,8 +332,9 @@ class _Command:
 
 
 def _split(tmp_path, sim_arguments=(), controller_arguments=(), *, kill_after=None):
-    """Runs hardware-sim and controller (wrench_grasp, the paper's sensor, seed 0,
-    estimated feedback, both at SPLIT_RATE) on a bus of their own; kill_after: kill the
+    """Runs hardware-sim (at SPLIT_RATE) and controller (on the robot's clock)
+    (wrench_grasp, the paper's sensor, seed 0, estimated feedback) on a bus of their own;
+    kill_after: kill the
     controller when the robot's clock is about this far [s] (wall clock since the robot
     started, times SPLIT_RATE). Returns the robot's JSON record."""
     url, out = _free_bus(), tmp_path / "hardware.json"
@@ -339,8 +342,7 @@ def _split(tmp_path, sim_arguments=(), controller_arguments=(), *, kill_after=No
                    "--lcm-url", url, "--json", str(out), "--quiet", "--realtime-rate",
                    SPLIT_RATE, *sim_arguments, marker="first hand command arrived")
     controller = _Command("controller", "wrench_grasp", "--feedback", "estimated",
-                          "--lcm-url", url, "--quiet", "--realtime-rate", SPLIT_RATE,
-                          *controller_arguments)
+                          "--lcm-url", url, "--quiet", *controller_arguments)
     try:
         if kill_after is not None:
             assert sim.marked.wait(PROCESS_TIMEOUT), sim.stderr
@@ -356,20 +358,26 @@ def _split(tmp_path, sim_arguments=(), controller_arguments=(), *, kill_after=No
 
 
 NOMINAL_HZ = {"ALLEGRO_STATUS": 1 / ALLEGRO_PERIOD, "ALLEGRO_COMMAND": 100.0,
-              "PANDA_STATUS": 1000.0, "PANDA_COMMAND": 1000.0, "GEODEX_TACTILE": 100.0,
-              "GEODEX_OBJECT_POSE": 120.0, "GEODEX_CONTROLLER_STATUS": 100.0}
-# The 1 kHz channels lose messages on udpm: DrakeLcm keeps one queued message per
+              "PANDA_STATUS": 1 / ARM_PERIOD, "PANDA_COMMAND": 1 / ARM_PERIOD,
+              "GEODEX_TACTILE": 100.0, "GEODEX_OBJECT_POSE": 120.0,
+              "GEODEX_CONTROLLER_STATUS": 100.0}
+# The fast channels lose messages on udpm: DrakeLcm keeps one queued message per
 # subscription (Drake issue 15234), so at most one per channel is handled per step.
 FAST = ("PANDA_STATUS", "PANDA_COMMAND")
 
 
-@pytest.mark.slow  # about 80 s: the two processes at SPLIT_RATE, then the two references
+# The largest change of a seed's true force error [N] that holding the hand's commands for
+# the Allegro's 3 ms period alone made in one process (seeds 0-9, docs/results.md, "The
+# hardware split"): the split's latencies move a seed's figure this much.
+LATENCY_SPREAD = 0.35
+
+
+@pytest.mark.slow  # about 80 s: the two processes, then the two references
 def test_two_processes_judge_as_the_one_process_run(tmp_path):
     """The split in two processes succeeds where the one-process station does (the same
-    seed), and its true force error is within 0.1 N of the split in one process (the same
-    diagrams, on one clock: what the bus and the two clocks change) and within 0.25 N of
-    the station's (the split draws the sensor's errors in another order and adds the
-    motion capture's noise)."""
+    seed, whose sensor errors it draws alike), with a true force error as far from the
+    station's as the hardware's latencies move it (LATENCY_SPREAD), and as the split in one
+    process (the same diagrams, on one clock)."""
     from geodex_drake.experiments.hardware import HARDWARE_KEYS, RunSplitInOneProcess
     from geodex_drake.experiments.run import RunExperiment
     from geodex_drake.station.scenario import LoadScenario
@@ -382,8 +390,8 @@ def test_two_processes_judge_as_the_one_process_run(tmp_path):
     assert record["feedback"] == "estimated" and record["judged"] is True
     assert record["success"] == station.success == one_process.success
     error = record["force_error_true_N"]
-    assert abs(error - one_process.metrics["force_error_true_N"]) <= 0.1
-    assert abs(error - station.metrics["force_error_true_N"]) <= 0.25
+    assert abs(error - one_process.metrics["force_error_true_N"]) <= LATENCY_SPREAD
+    assert abs(error - station.metrics["force_error_true_N"]) <= LATENCY_SPREAD
     hardware = record["hardware"]
     assert set(HARDWARE_KEYS) <= set(hardware)
     assert hardware["realtime_rate"] == pytest.approx(float(SPLIT_RATE), rel=0.05)
