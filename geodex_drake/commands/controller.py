@@ -8,6 +8,7 @@ from geodex_drake.commands.options import (CheckScenarioModels, add_lcm_url_argu
                                            add_scenario_file_argument, lcm_url_of,
                                            positive_float, scenario_file_of)
 from geodex_drake.experiments.hardware import NoAnswerError, RunController
+from geodex_drake.station.hardware import TORQUE_CAPS
 from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
 from geodex_drake.systems.common import FEEDBACK
 
@@ -32,6 +33,10 @@ def add_arguments(parser) -> None:
                              "must keep R too); default: follow the robot's clock, the time "
                              "stamped on its hand status, so that the clocks keep together "
                              "whatever either machine's speed")
+    parser.add_argument("--torque-caps", choices=TORQUE_CAPS, default="allegro",
+                        help="the hand's feed-forward torque caps, the same on both sides: "
+                             "allegro (the real hand's, the default) or model (the simulated "
+                             "model's effort limits, those of `run`'s hand)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -47,7 +52,7 @@ def run(args) -> int:
         summary = RunController(scenario, lcm_url=url, wait_timeout=args.wait,
                                 duration=args.duration, realtime_rate=args.realtime_rate,
                                 progress=not args.quiet,
-                                allow_remote=args.allow_remote)
+                                allow_remote=args.allow_remote, torque_caps=args.torque_caps)
     except NoAnswerError as error:  # nobody on the bus: say so, no traceback
         sys.stderr.write(f"{args.parser.prog}: error: {error}\n")
         return 1

@@ -11,6 +11,7 @@ from geodex_drake.commands.options import (CheckScenarioModels, add_lcm_url_argu
                                            check_output_file, lcm_url_of, positive_float,
                                            scenario_file_of, seed)
 from geodex_drake.experiments.hardware import NoAnswerError, RunHardwareSim
+from geodex_drake.station.hardware import TORQUE_CAPS
 from geodex_drake.experiments.summary import format_summary
 from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
 
@@ -44,6 +45,10 @@ def add_arguments(parser) -> None:
                         help="the hand driver drops its feed-forward torque and holds its "
                              "position when no command came for S seconds (default 0.1; "
                              "none: never)")
+    parser.add_argument("--torque-caps", choices=TORQUE_CAPS, default="allegro",
+                        help="the hand's feed-forward torque caps, the same on both sides: "
+                             "allegro (the real hand's, the default) or model (the simulated "
+                             "model's effort limits, those of `run`'s hand)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -62,7 +67,8 @@ def run(args) -> int:
     try:
         result = RunHardwareSim(scenario, lcm_url=url, wait_timeout=args.wait,
                                 realtime_rate=args.realtime_rate, progress=not args.quiet,
-                                hand_timeout=args.hand_timeout, allow_remote=args.allow_remote)
+                                hand_timeout=args.hand_timeout, allow_remote=args.allow_remote,
+                                torque_caps=args.torque_caps)
     except NoAnswerError as error:  # nobody on the bus: say so, no traceback
         sys.stderr.write(f"{args.parser.prog}: error: {error}\n")
         return 1

@@ -159,8 +159,10 @@ class _LoggedSim:
     driver_status: object
 
 
-def _AddLoggedHardwareSim(builder, scenario, lcm, *, motion=None, hand_timeout=0.1):
-    hardware = AddHardwareSim(builder, scenario, lcm, motion=motion, hand_timeout=hand_timeout)
+def _AddLoggedHardwareSim(builder, scenario, lcm, *, motion=None, hand_timeout=0.1,
+                          torque_caps="allegro"):
+    hardware = AddHardwareSim(builder, scenario, lcm, motion=motion, hand_timeout=hand_timeout,
+                              torque_caps=torque_caps)
     logs = {name: LogVectorOutput(port, builder, LOG_PERIOD)
             for name, port in hardware.logged.items()}
     monitor = AddPlantContactMonitor(builder, hardware.plant, hardware.contact_results,
@@ -233,7 +235,7 @@ def _judge(scenario, sim: _LoggedSim, context, wall, monitor: ChannelMonitor,
 def RunHardwareSim(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
                    wait_timeout: float = 120.0, realtime_rate: float = 1.0,
                    progress: bool = True, hand_timeout: float | None = 0.1,
-                   allow_remote: bool = False) -> ExperimentResult:
+                   allow_remote: bool = False, torque_caps: str = "allegro") -> ExperimentResult:
     """Simulates the robot of `scenario` (AddHardwareSim: the plant, the tactile sensor, the
     hand's driver, the motion capture) on the LCM bus `lcm_url` for the scenario's duration,
     for a controller in another process (RunController), and judges the run as
@@ -259,7 +261,8 @@ def RunHardwareSim(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     lcm = DrakeLcm(url)
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    sim = _AddLoggedHardwareSim(builder, scenario, lcm, hand_timeout=hand_timeout)
+    sim = _AddLoggedHardwareSim(builder, scenario, lcm, hand_timeout=hand_timeout,
+                                torque_caps=torque_caps)
     monitor = ChannelMonitor(lcm, CHANNELS)
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -288,7 +291,7 @@ def RunHardwareSim(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
 def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
                   wait_timeout: float = 120.0, duration: float | None = None,
                   realtime_rate: float | None = None, progress: bool = True,
-                  allow_remote: bool = False) -> dict:
+                  allow_remote: bool = False, torque_caps: str = "allegro") -> dict:
     """Runs the controller of `scenario` (AddLcmController, with scenario.feedback) against
     a robot on the LCM bus `lcm_url` (RunHardwareSim's, or a robot's). Waits, at most
     wait_timeout [s] of wall clock, for the robot's first hand status, tactile reading and
@@ -321,7 +324,7 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     lcm = DrakeLcm(url)
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    controller = AddLcmController(builder, scenario, lcm)
+    controller = AddLcmController(builder, scenario, lcm, torque_caps=torque_caps)
     hold = LogVectorOutput(controller.hold, builder, LOG_PERIOD)
     stale = LogVectorOutput(controller.stale, builder, LOG_PERIOD)
     monitor = ChannelMonitor(lcm, CHANNELS)
@@ -363,7 +366,8 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
 
 
 def RunSplitInOneProcess(scenario: Scenario, *, lcm_url: str = "memq://",
-                         hand_timeout: float | None = 0.1) -> ExperimentResult:
+                         hand_timeout: float | None = 0.1,
+                         torque_caps: str = "allegro") -> ExperimentResult:
     """The split run in one process, for tests: AddHardwareSim and AddLcmController in one
     Diagram on one LCM (`lcm_url`, memq:// by default: nothing leaves the process), one
     Simulator, not paced (the clocks are one), judged as RunHardwareSim judges. As in two
@@ -380,8 +384,8 @@ def RunSplitInOneProcess(scenario: Scenario, *, lcm_url: str = "memq://",
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     sim = _AddLoggedHardwareSim(builder, scenario, lcm, motion=motion,
-                                hand_timeout=hand_timeout)
-    AddLcmController(builder, scenario, lcm, motion=motion)
+                                hand_timeout=hand_timeout, torque_caps=torque_caps)
+    AddLcmController(builder, scenario, lcm, motion=motion, torque_caps=torque_caps)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
