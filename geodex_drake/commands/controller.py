@@ -5,10 +5,9 @@ import json
 import sys
 
 from geodex_drake.commands.options import (CheckScenarioModels, add_lcm_url_arguments,
-                                           add_scenario_file_argument, lcm_url_of,
-                                           positive_float, scenario_file_of)
+                                           add_scenario_file_argument, add_torque_caps_argument,
+                                           lcm_url_of, positive_float, scenario_file_of)
 from geodex_drake.experiments.hardware import NoAnswerError, RunController
-from geodex_drake.station.hardware import TORQUE_CAPS
 from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
 from geodex_drake.systems.common import FEEDBACK
 
@@ -33,10 +32,7 @@ def add_arguments(parser) -> None:
                              "must keep R too); default: follow the robot's clock, the time "
                              "stamped on its hand status, so that the clocks keep together "
                              "whatever either machine's speed")
-    parser.add_argument("--torque-caps", choices=TORQUE_CAPS, default="allegro",
-                        help="the hand's feed-forward torque caps, the same on both sides: "
-                             "allegro (the real hand's, the default) or model (the simulated "
-                             "model's effort limits, those of `run`'s hand)")
+    add_torque_caps_argument(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 

@@ -8,10 +8,9 @@ from pathlib import Path
 
 from geodex_drake.commands.options import (CheckScenarioModels, add_lcm_url_arguments,
                                            add_scenario_file_argument, add_sensor_argument,
-                                           check_output_file, lcm_url_of, positive_float,
-                                           scenario_file_of, seed)
+                                           add_torque_caps_argument, check_output_file,
+                                           lcm_url_of, positive_float, scenario_file_of, seed)
 from geodex_drake.experiments.hardware import NoAnswerError, RunHardwareSim
-from geodex_drake.station.hardware import TORQUE_CAPS
 from geodex_drake.experiments.summary import format_summary
 from geodex_drake.station.scenario import LoadScenario, overrides_from_assignments
 
@@ -45,10 +44,7 @@ def add_arguments(parser) -> None:
                         help="the hand driver drops its feed-forward torque and holds its "
                              "position when no command came for S seconds (default 0.1; "
                              "none: never)")
-    parser.add_argument("--torque-caps", choices=TORQUE_CAPS, default="allegro",
-                        help="the hand's feed-forward torque caps, the same on both sides: "
-                             "allegro (the real hand's, the default) or model (the simulated "
-                             "model's effort limits, those of `run`'s hand)")
+    add_torque_caps_argument(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress line")
 
 

@@ -184,6 +184,16 @@ def add_lcm_url_arguments(parser) -> None:
                              "send the robot's messages (a warning says so)")
 
 
+def add_torque_caps_argument(parser) -> None:
+    """--torque-caps allegro|model: the hand's feed-forward torque caps of `hardware-sim` and
+    `controller` (station.hardware.TORQUE_CAPS), which both must be given alike."""
+    from geodex_drake.station.hardware import TORQUE_CAPS
+    parser.add_argument("--torque-caps", choices=TORQUE_CAPS, default="allegro",
+                        help="the hand's feed-forward torque caps, the same on both sides: "
+                             "allegro (the real hand's, the default) or model (the simulated "
+                             "model's effort limits, those of `run`'s hand)")
+
+
 def lcm_url_of(args) -> str:
     """args.lcm_url, checked (station.hardware.check_local_lcm_url): a ValueError naming
     --lcm-url unless it keeps the messages on this machine or --allow-remote is given;
