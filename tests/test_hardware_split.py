@@ -214,7 +214,8 @@ def test_bad_hand_commands_on_the_bus_are_refused_and_logged(wrench, caplog):
 
 def test_the_controller_holds_when_the_tactile_readings_stop(wrench):
     """The robot and the controller in two diagrams, stepped together, their buses
-    bridged by this test, which stops passing the tactile messages at CUT."""
+    bridged by this test, which stops passing the tactile messages at CUT and passes them
+    again at END: the controller holds while they are stale, and commands force again."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.lcm import LcmInterfaceSystem
 
@@ -278,6 +279,13 @@ def test_the_controller_holds_when_the_tactile_readings_stop(wrench):
     assert all(np.all(np.asarray(c.joint_torque) == 0.0) for c in held)
     for command in held[1:]:
         np.testing.assert_array_equal(command.joint_position, held[0].joint_position)
+    # The readings come back: it commands force again.
+    cut[0] = False
+    run_to(END + 0.1)
+    assert _value(controller.stale, brain).tolist() == [0.0] * len(names)
+    assert _value(controller.hold, brain)[0] == 0.0
+    back = [c for c in commands if c.utime >= 1e6 * (END + 0.05)]
+    assert back and max(np.max(np.abs(c.joint_torque)) for c in back) > 0.01
 
 
 # -- two processes over udpm -------------------------------------------------------------
