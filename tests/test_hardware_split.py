@@ -25,7 +25,7 @@ from geodex_drake.experiments.hardware import (ChannelMonitor, feedback_of_code,
 from geodex_drake.experiments.run import LOG_PERIOD
 from geodex_drake.station.hardware import (ARM_PERIOD, CHANNELS, DEFAULT_LCM_URL,
                                            check_local_lcm_url)
-from geodex_drake.systems.allegro_lcm import ALLEGRO_PERIOD
+from geodex_drake.systems.allegro_lcm import ALLEGRO_PERIOD, ALLEGRO_TORQUE_CAPS
 
 PROCESS_TIMEOUT = 240  # [s] of wall clock for any one subprocess
 # The robot runs at this real-time rate: slow enough that this machine keeps up with it
@@ -265,6 +265,9 @@ def test_the_controller_holds_when_the_tactile_readings_stop(wrench):
     assert _value(controller.stale, brain).tolist() == [0.0] * len(names)
     assert _value(controller.hold, brain)[0] == 0.0
     assert max(np.max(np.abs(c.joint_torque)) for c in before) > 0.01  # force fed forward
+    # The wrench's thumb is fed forward beyond the real hand's cap: clipped, and flagged.
+    assert all(np.all(np.abs(c.joint_torque) <= ALLEGRO_TORQUE_CAPS + 1e-9) for c in before)
+    assert _value(controller.torque_clipped, brain).max() == 1.0
     cut[0] = True
     run_to(END)
     stale = _value(controller.stale, brain)

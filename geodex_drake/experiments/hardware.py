@@ -309,10 +309,12 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
 
     Returns a summary: feedback, duration_s, realtime_rate (achieved), hand_commands and
     arm_commands (the messages it sent, counted as they came back on the bus, which loses
-    some of the 1 kHz arm commands: the module's docstring; arm None without an arm),
-    held_s (how long it held, commanding no force, because an input was stale [s], to
-    LOG_PERIOD: the time after the robot stopped included), stale_s ({input: how long it was stale [s]}), rates_hz
-    ({channel: Hz} of every channel, as ChannelMonitor.rates_hz). Raises NoAnswerError (a
+    some of the arm commands: the module's docstring; arm None without an arm), held_s
+    (how long it held, commanding no force, because an input was stale [s], to LOG_PERIOD:
+    the time after the robot stopped included), torque_clipped_s (how long a hand joint's
+    feed-forward was clipped to its cap [s], to LOG_PERIOD), stale_s ({input: how long it
+    was stale [s]}), rates_hz ({channel: Hz} of every channel, as
+    ChannelMonitor.rates_hz). Raises NoAnswerError (a
     RuntimeError) naming the missing channels and the URL if the robot does not answer
     within wait_timeout; ValueError for bad arguments."""
     url = check_local_lcm_url(lcm_url, allow_remote=allow_remote)
@@ -327,6 +329,7 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
     controller = AddLcmController(builder, scenario, lcm, torque_caps=torque_caps)
     hold = LogVectorOutput(controller.hold, builder, LOG_PERIOD)
     stale = LogVectorOutput(controller.stale, builder, LOG_PERIOD)
+    clipped = LogVectorOutput(controller.torque_clipped, builder, LOG_PERIOD)
     monitor = ChannelMonitor(lcm, CHANNELS)
     clock = RobotClock(lcm)
     diagram = builder.Build()
@@ -360,6 +363,8 @@ def RunController(scenario: Scenario, *, lcm_url: str = DEFAULT_LCM_URL,
             "hand_commands": monitor.count("hand_command"),
             "arm_commands": monitor.count("arm_command") if has_arm else None,
             "held_s": LOG_PERIOD * int(np.sum(held[0] > 0.5)),
+            "torque_clipped_s": LOG_PERIOD * int(np.sum(
+                clipped.FindLog(context).data().max(axis=0) > 0.5)),
             "stale_s": {name: LOG_PERIOD * int(np.sum(flags > 0.5))
                         for name, flags in zip(controller.stale_names, stale_flags)},
             "rates_hz": monitor.rates_hz()}

@@ -302,7 +302,8 @@ def _add_arm_driver(builder, plant, arm, lcm, timeout):
 class LcmController:
     """AddLcmController's parts: the GeoDEx systems, hold (1: an input is stale) and stale
     (a flag per watched input, in the order of stale_names), the status subscribers by
-    CHANNELS key (to wait for the robot), and the controller's model plant."""
+    CHANNELS key (to wait for the robot), the controller's model plant, and torque_clipped
+    (a flag per hand joint, actuator order: its feed-forward was clipped to its cap)."""
 
     systems: GeodexSystems
     hold: OutputPort
@@ -310,6 +311,7 @@ class LcmController:
     stale_names: tuple
     status_subscribers: dict
     model_plant: MultibodyPlant
+    torque_clipped: OutputPort
 
 
 def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion | None = None,
@@ -372,8 +374,8 @@ def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion 
                                   **controller_arguments(plant, scenario, motion))
     controller = systems.admittance_controller
     period = scenario.admittance.period
-    _publish(builder, lcm, "hand_command", lcmt_allegro_command, AllegroCommandSender(
-        joints, torque_caps=hand_torque_caps(plant, hand, torque_caps)),
+    sender = AllegroCommandSender(joints, torque_caps=hand_torque_caps(plant, hand, torque_caps))
+    _publish(builder, lcm, "hand_command", lcmt_allegro_command, sender,
              [controller.get_hand_position_command_output_port(),
               controller.get_hand_actuation_output_port()], period)
     if motion.hand_reference is not None:
@@ -390,7 +392,8 @@ def AddLcmController(builder, scenario: Scenario, lcm, *, motion: StationMotion 
     _publish_status(builder, lcm, scenario, motion, systems, stale, tactile, period)
     return LcmController(systems=systems, hold=stale.get_hold_output_port(),
                          stale=stale.get_stale_output_port(), stale_names=stale.names,
-                         status_subscribers=subscribers, model_plant=plant)
+                         status_subscribers=subscribers, model_plant=plant,
+                         torque_clipped=sender.get_torque_clipped_output_port())
 
 
 def _publish_status(builder, lcm, scenario, motion, systems: GeodexSystems, stale, tactile,
