@@ -214,3 +214,22 @@ def write_ball_sdf(directory) -> Path:
     path = Path(directory) / "test_ball.sdf"
     path.write_text(text)
     return path
+
+
+def AddAllegroAndSphere(builder):
+    """The packaged Allegro fixed over the table (allegro_fixed_table) and the packaged
+    sphere, a free body, finalized: (plant, scene_graph)."""
+    from pydrake.multibody.parsing import LoadModelDirectivesFromString, ProcessModelDirectives
+
+    from geodex_drake.models import AddGeodexPlant, model_url
+
+    plant, scene_graph, parser = AddGeodexPlant(builder, "allegro_fixed_table")
+    ProcessModelDirectives(LoadModelDirectivesFromString(f"""
+directives:
+- add_model:
+    name: sphere
+    file: "{model_url('sphere')}"
+"""), plant, parser)
+    plant.Finalize()
+    return plant, scene_graph
+

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import LoadModelDirectivesFromString, ProcessModelDirectives
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, PortDataType
 from pydrake.systems.primitives import VectorLogSink
@@ -16,7 +15,7 @@ from pydrake.systems.primitives import VectorLogSink
 import hand_models
 from geodex_drake import (AdmittanceParams, ForceEstimatorParams, ForcePlannerParams,
                           LoadScenario, TactileSensorParams)
-from geodex_drake.models import AddGeodexPlant, TaxelLayout, model_url
+from geodex_drake.models import AddGeodexPlant, TaxelLayout
 from geodex_drake.station.control import AddGeodexControl
 from geodex_drake.systems.common import ObjectParams, Status
 from geodex_drake.systems.tactile_params import TAXELS_PER_FINGER
@@ -254,14 +253,7 @@ def test_the_allegro_without_its_ring_fingertip_is_sized_for_three():
     """The Allegro's layout without the ring fingertip: the loop's systems are all sized
     for its three sensed fingers (the grasp: thumb and index)."""
     builder = DiagramBuilder()
-    plant, scene_graph, parser = AddGeodexPlant(builder, "allegro_fixed_table")
-    ProcessModelDirectives(LoadModelDirectivesFromString(f"""
-directives:
-- add_model:
-    name: sphere
-    file: "{model_url('sphere')}"
-"""), plant, parser)
-    plant.Finalize()
+    plant, scene_graph = hand_models.AddAllegroAndSphere(builder)
     sensed = ("thumb", "index", "middle")
     layout = TaxelLayout.load().with_fingertips({f: f"{f}_tip" for f in sensed})
     systems = AddGeodexControl(

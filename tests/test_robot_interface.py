@@ -9,12 +9,12 @@ import pytest
 from drake import lcmt_scope
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.parsing import LoadModelDirectivesFromString, ProcessModelDirectives
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+import hand_models
 from geodex_drake import AdmittanceParams
-from geodex_drake.models import AddGeodexPlant, TaxelLayout, model_url
+from geodex_drake.models import TaxelLayout
 from geodex_drake.station.motion import PlanStationMotion
 from geodex_drake.station.scenario import LoadScenario
 from geodex_drake.station.station import MakeStation
@@ -30,15 +30,7 @@ K, N = len(LAYOUT.fingers), LAYOUT.num_taxels
 @pytest.fixture(scope="module")
 def hand_and_sphere():
     """The Allegro fixed over the table and a free sphere: (plant, hand, sphere body)."""
-    builder = DiagramBuilder()
-    plant, _, parser = AddGeodexPlant(builder, "allegro_fixed_table")
-    ProcessModelDirectives(LoadModelDirectivesFromString(f"""
-directives:
-- add_model:
-    name: sphere
-    file: "{model_url('sphere')}"
-"""), plant, parser)
-    plant.Finalize()
+    plant, _ = hand_models.AddAllegroAndSphere(DiagramBuilder())
     return plant, plant.GetModelInstanceByName("allegro_hand"), plant.GetBodyByName("sphere")
 
 
