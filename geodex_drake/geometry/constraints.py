@@ -47,6 +47,7 @@ class RowLayout:
     family: np.ndarray      # (m,) index into FAMILIES
     bounds: np.ndarray      # (m,) d_r [N]
     K: np.ndarray           # (m, 3) the row in its contact's frame
+    edges: int = 0          # friction rows per contact (the first n * edges rows)
 
     @classmethod
     def build(cls, contacts, *, min_force: float, edges: int = 12,
@@ -85,6 +86,20 @@ class RowLayout:
         """(m,) ||u_r|| (frames are orthonormal), to express slacks in N."""
         return np.linalg.norm(self.K, axis=1)
 
+    def apply(self, X) -> np.ndarray:
+        """K[r] . X[c(r)] for every row, for X (n, 3, ...) given in the contacts' frame
+        coordinates: (m, ...). It uses the rows' pattern (per contact, `edges` friction
+        rows then the normal-force rows, which read X[c, 0] or -X[c, 0]) rather than a
+        dense (m x 3n) product, so it costs O(m) per column."""
+        n, k = X.shape[0], self.edges
+        columns = X.reshape(n, 3, -1)
+        friction = self.K[:n * k, 0].reshape(n, k, 1) * columns[:, None, 0] \
+            + self.K[:k, 1:] @ columns[:, 1:]                        # (n, k, R)
+        normal = self.family != FRICTION
+        rows = [friction.reshape(n * k, -1),
+                self.K[normal, 0, None] * columns[self.contact[normal], 0]]
+        return np.concatenate(rows).reshape((self.num_rows,) + X.shape[2:])
+
     def directions(self, frames) -> np.ndarray:
         """u_r = K[r] F_c for frames (..., n, 3, 3): (..., m, 3)."""
         F = frames[..., self.contact, :, :]
@@ -119,7 +134,7 @@ def _layout(is_finger: tuple, friction: tuple, min_contacts: tuple, min_bounds: 
     arrays = [np.concatenate(a) for a in (contact, family, bounds, K)]
     for array in arrays:
         array.setflags(write=False)
-    return RowLayout(*arrays)
+    return RowLayout(*arrays, edges=edges)
 
 
 def check_planner_arguments(min_force, edges, max_force) -> tuple:

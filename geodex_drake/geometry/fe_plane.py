@@ -99,7 +99,8 @@ def fe_plane_groups(contacts) -> tuple[dict, dict]:
     com, gravity = np.atleast_2d(contacts.com), np.atleast_2d(contacts.gravity)  # (T or 1, 3)
     groups, errors = {}, {}
     if n >= 3:
-        B, f0, certified = _closed_form(positions, com, gravity, contacts.mass)
+        closed_form = _closed_form_one if T == 1 else _closed_form
+        B, f0, certified = closed_form(positions, com, gravity, contacts.mass)
         rest = np.flatnonzero(~certified)
     else:
         B = f0 = None
@@ -254,3 +255,46 @@ def _closed_form(positions, com, gravity, mass):
     B = np.ascontiguousarray(lifted[:, :, :d]).reshape(3 * n, d, L)
     f0 = (lifted[:, :, d] - force[None] / n).reshape(3 * n, L)
     return B, f0, certified
+
+
+def _closed_form_one(positions, com, gravity, mass):
+    """`_closed_form` for one configuration (L = 1), with the same arrays in and out:
+    the same Householder QR of W by one LAPACK call (dgeqrf builds the same reflectors,
+    v = x + sign(x_0) ||x|| e_1, so Q and R agree to rounding), in a few numpy calls
+    instead of a loop of them along the step axis."""
+    n = positions.shape[1]
+    H = _helmert(n)
+    p = positions[0]
+    q = H[1:] @ p                                         # (n - 1, 3), centred
+    M, d = 3 * (n - 1), 3 * n - 6
+    W = np.zeros((n - 1, 3, 3))                           # the blocks -skew(q_j)
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = q[:, 2], -q[:, 1], q[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = -q[:, 2], q[:, 1], -q[:, 0]
+    Q, R = np.linalg.qr(W.reshape(M, 3), mode="complete")
+    (r0, a01, a02), (_, r1, a12), (_, _, r2) = R[:3].tolist()
+    det = (r0 * r1 * r2) ** 2
+    j00, j11, j22 = r0 * r0, a01 ** 2 + r1 * r1, a02 ** 2 + a12 ** 2 + r2 * r2
+    j01, j02, j12 = r0 * a01, r0 * a02, a01 * a02 + r1 * a12
+    c2 = j00 * j11 - j01 * j01 + j00 * j22 - j02 * j02 + j11 * j22 - j12 * j12
+    trace = j00 + j11 + j22
+    w = FORCE_ROW_WEIGHT
+    low = min(w * np.sqrt(n), np.sqrt(det / c2) if c2 > 0 else 0.0)
+    high = max(w * np.sqrt(n), np.sqrt(trace))
+    offset = p.mean(axis=0) - com[0]
+    spread = (1.0 + float(np.sqrt(offset @ offset)) / w) ** 2
+    certified = trace > 0 and low >= _CERTIFY_MARGIN * RANK_TOLERANCE * high * spread
+    force = mass * gravity[0]
+    tx, ty, tz = np.cross(offset, force).tolist() if certified else (0.0, 0.0, 0.0)
+    if certified:
+        z0 = tx / r0
+        z1 = (ty - a01 * z0) / r1
+        z2 = (tz - a02 * z0 - a12 * z1) / r2
+    else:
+        z0 = z1 = z2 = 0.0
+    X = np.empty((M, d + 1))
+    X[:, :d] = Q[:, 3:]
+    X[:, d] = Q[:, :3] @ np.array([z0, z1, z2])
+    lifted = (H[1:].T @ X.reshape(n - 1, -1)).reshape(n, 3, d + 1)
+    B = lifted[:, :, :d].reshape(3 * n, d, 1)
+    f0 = (lifted[:, :, d] - force / n).reshape(3 * n, 1)
+    return B, f0, np.array([certified])

@@ -42,9 +42,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from geodex_drake.geometry.checks import MAX_FORCE_N, real
+from geodex_drake.geometry.constraints import check_planner_arguments
 from geodex_drake.geometry.contacts import ContactSet, ContactTrajectory, same_contacts
+from geodex_drake.geometry.ellipsoid import confidence_scale
 from geodex_drake.geometry.lp import OPTIMAL, LPError, check_basis, solve_lp
-from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblems
+from geodex_drake.geometry.problems import (OBJECTIVES, Plan, PlanningError, ProblemRows,
+                                            RobustProblems)
+from geodex_drake.geometry.uncertainty import ContactUncertainty
 
 # After a carried-over basis fails, the next batched check covers 4 times the run it
 # just accepted, and at least _MIN_WINDOW steps (fewer for large FE-planes, whose
@@ -90,12 +95,8 @@ def plan_forces(contacts: ContactSet, *, min_force: float = 0.5, edges: int = 12
         ValueError: a bad argument (it is named), e.g. a contact uncertainty whose
             normal bound reaches the friction angle atan(friction).
     """
-    if not isinstance(contacts, ContactSet):
-        raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
-    trajectory = ContactTrajectory.from_contact_sets([contacts])
-    return _plan_run(trajectory, _options(min_force, edges, max_force, confidence,
-                                          contact_uncertainty, extrinsic_min_force), objective,
-                     "raise", warm_start=warm_start)[0]
+    return _planner(objective, min_force, edges, max_force, confidence, contact_uncertainty,
+                    extrinsic_min_force).plan(contacts, warm_start=warm_start)
 
 
 def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_force: float = 0.5,
@@ -115,13 +116,8 @@ def plan_trajectory(steps: ContactTrajectory | Sequence[ContactSet], *, min_forc
     Returns a list with one Plan (or error) per step; for the default objective
     it is `list(plan_trajectory_arrays(...))`.
     """
-    _check_options(objective, errors)
-    options = _options(min_force, edges, max_force, confidence, contact_uncertainty,
-                       extrinsic_min_force)
-    plans = []
-    for trajectory in _trajectories(steps):
-        plans.extend(_plan_run(trajectory, options, objective, errors, offset=len(plans)))
-    return plans
+    return _planner(objective, min_force, edges, max_force, confidence, contact_uncertainty,
+                    extrinsic_min_force).plan_trajectory(steps, errors=errors)
 
 
 def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
@@ -137,12 +133,117 @@ def plan_trajectory_arrays(steps: ContactTrajectory | Sequence[ContactSet], *,
             ValueError).
         errors, other arguments: as for `plan_trajectory`.
     """
-    _check_options("min_normal_force", errors)
-    if not isinstance(steps, ContactTrajectory):
-        steps = ContactTrajectory.from_contact_sets(_contact_sets(steps))
-    options = _options(min_force, edges, max_force, confidence, contact_uncertainty,
-                       extrinsic_min_force)
-    return _plan_arrays(RobustProblems(steps, **options), errors)
+    return _planner("min_normal_force", min_force, edges, max_force, confidence,
+                    contact_uncertainty, extrinsic_min_force).plan_trajectory_arrays(
+                        steps, errors=errors)
+
+
+class Planner:
+    """Robust force plans (the module docstring) for one set of planner options, keeping
+    what the set-up would repeat between calls: the rows of each kind of contact set it
+    has planned (`problems.ProblemRows`: the rows' layout, the fingers, the ellipsoid's
+    weights), so that a plan of a known kind costs a few numpy calls and one small solve.
+    `plan_forces`, `plan_trajectory` and `plan_trajectory_arrays` call a Planner's
+    methods (one Planner per set of options, kept); the ForcePlanner system holds one.
+
+        planner = Planner(min_force=0.5, edges=12)
+        plan = planner.plan(contacts)
+        plan = planner.plan(moved_contacts, warm_start=plan.active_rows)
+        plans = planner.plan_trajectory_arrays(trajectory)   # a TrajectoryPlan
+
+    Args: as for `plan_forces` (they are checked here; ValueError names a bad one).
+    """
+
+    def __init__(self, *, min_force: float = 0.5, edges: int = 12,
+                 objective: str = "min_normal_force", confidence: float | None = None,
+                 max_force: float | None = None, contact_uncertainty=None,
+                 extrinsic_min_force: float = 0.0):
+        _check_options(objective, "raise")
+        min_force, edges, max_force = check_planner_arguments(min_force, edges, max_force)
+        confidence_scale(confidence, 1)  # checks it
+        self.objective = objective
+        self.options = dict(min_force=min_force, edges=edges, max_force=max_force,
+                            confidence=confidence,
+                            contact_uncertainty=ContactUncertainty.of(contact_uncertainty),
+                            extrinsic_min_force=real("extrinsic_min_force", extrinsic_min_force,
+                                                     low=0.0, high=MAX_FORCE_N))
+        self._rows = {}
+
+    def rows(self, contacts) -> ProblemRows:
+        """The ProblemRows of the contacts' kind (number, kinds, friction and sensors of
+        the contacts), built on first use and kept (the last _MAX_KINDS kinds)."""
+        key = (contacts.is_finger.tobytes(), contacts.friction.tobytes(),
+               contacts.sigma.tobytes())
+        rows = self._rows.get(key)
+        if rows is None:
+            rows = ProblemRows(contacts, **self.options)
+            if len(self._rows) >= _MAX_KINDS:
+                self._rows.pop(next(iter(self._rows)))
+            self._rows[key] = rows
+        return rows
+
+    def problems(self, contacts) -> RobustProblems:
+        """The robust LPs of a ContactSet (one step) or of a ContactTrajectory."""
+        return RobustProblems(contacts, rows=self.rows(contacts))
+
+    def plan(self, contacts: ContactSet, *, warm_start=None) -> Plan:
+        """The robust force plan for one contact configuration (as `plan_forces`);
+        warm_start: constraint rows to start the LP from (a previous plan's active_rows
+        for the same kind of contacts)."""
+        if not isinstance(contacts, ContactSet):
+            raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
+        return _plan_run(self.problems(contacts), self.objective, "raise",
+                         warm_start=warm_start)[0]
+
+    def plan_trajectory(self, steps, *, errors: str = "raise") -> list:
+        """Plans for a sequence of contact configurations (as `plan_trajectory`)."""
+        _check_options(self.objective, errors)
+        plans = []
+        for trajectory in _trajectories(steps):
+            plans.extend(_plan_run(self.problems(trajectory), self.objective, errors,
+                                   offset=len(plans)))
+        return plans
+
+    def plan_trajectory_arrays(self, steps, *, errors: str = "raise") -> "TrajectoryPlan":
+        """The plans as stacked arrays (as `plan_trajectory_arrays`); the default
+        objective only."""
+        if self.objective != "min_normal_force":
+            raise ValueError(f"plan_trajectory_arrays plans the objective 'min_normal_force', "
+                             f"this Planner's is {self.objective!r}")
+        _check_options(self.objective, errors)
+        if not isinstance(steps, ContactTrajectory):
+            steps = ContactTrajectory.from_contact_sets(_contact_sets(steps))
+        return _plan_arrays(self.problems(steps), errors)
+
+
+# The kinds of contact sets a Planner keeps rows for, and the option sets the module's
+# functions keep a Planner for.
+_MAX_KINDS = 16
+_PLANNERS = {}
+
+
+def _planner(objective, min_force, edges, max_force, confidence, contact_uncertainty,
+             extrinsic_min_force) -> Planner:
+    """The kept Planner of these options (a new one for options not seen before)."""
+    uncertainty = ContactUncertainty.of(contact_uncertainty)
+    key = (objective, min_force, edges, max_force, confidence, extrinsic_min_force,
+           None if uncertainty is None else tuple(
+               np.asarray(getattr(uncertainty, name)).tobytes()
+               for name in ("position", "normal", "curvature")))
+    try:
+        planner = _PLANNERS.get(key)
+    except TypeError:  # an unhashable (bad) argument: the Planner says what is wrong
+        return Planner(min_force=min_force, edges=edges, objective=objective,
+                       confidence=confidence, max_force=max_force,
+                       contact_uncertainty=uncertainty, extrinsic_min_force=extrinsic_min_force)
+    if planner is None:
+        planner = Planner(min_force=min_force, edges=edges, objective=objective,
+                          confidence=confidence, max_force=max_force,
+                          contact_uncertainty=uncertainty, extrinsic_min_force=extrinsic_min_force)
+        if len(_PLANNERS) >= _MAX_KINDS:
+            _PLANNERS.pop(next(iter(_PLANNERS)))
+        _PLANNERS[key] = planner
+    return planner
 
 
 class TrajectoryPlan(Sequence):
@@ -218,12 +319,6 @@ class TrajectoryPlan(Sequence):
                 f"objective={self.objective!r})")
 
 
-def _options(min_force, edges, max_force, confidence, contact_uncertainty,
-             extrinsic_min_force) -> dict:
-    return dict(min_force=min_force, edges=edges, max_force=max_force, confidence=confidence,
-                contact_uncertainty=contact_uncertainty, extrinsic_min_force=extrinsic_min_force)
-
-
 def _check_options(objective, errors):
     if errors not in ("raise", "return"):
         raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
@@ -231,18 +326,20 @@ def _check_options(objective, errors):
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
 
 
-def _plan_run(trajectory, options, objective, errors, *, offset=0, warm_start=None) -> list:
-    """The plans of one ContactTrajectory, as a list; errors carry their step + offset."""
-    _check_options(objective, errors)
-    problems = RobustProblems(trajectory, **options)
-    if objective == "min_normal_force":
+def _plan_run(problems, objective, errors, *, offset=0, warm_start=None) -> list:
+    """The plans of one run of problems (RobustProblems), as a list; errors carry their
+    step + offset."""
+    if objective == "min_normal_force" and problems.num_steps > 1:
         return list(_plan_arrays(problems, errors, offset=offset, warm_start=warm_start))
     plans = []
     for t in range(problems.num_steps):
         try:
-            plan = problems.problem(t).solve(objective, warm_start=warm_start)
-            if not _in_equilibrium(trajectory.step(t), plan.forces[None])[0]:
-                raise _equilibrium_error(trajectory.step(t), plan.forces)
+            problem = problems.problem(t)
+            plan = problem.solve(objective, warm_start=warm_start,
+                                 fallback_basis=problems.default_start(t))
+            contacts = problems.contacts(t)
+            if not _in_equilibrium(contacts, plan.forces[None])[0]:
+                raise _equilibrium_error(contacts, plan.forces)
         except (PlanningError, ValueError) as error:  # DegenerateContactsError is one
             _at_step(error, offset + t)
             if errors == "raise":
@@ -325,9 +422,8 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
         margins[:, group.steps] = slack / problems.row_norms[:, None]
     forces = forces.T.reshape(T, n, 3)
     margins = np.ascontiguousarray(margins.T)
-    trajectory = problems.trajectory
-    for t in np.flatnonzero(ok & ~_in_equilibrium(trajectory, forces)):
-        found[int(t)] = _equilibrium_error(trajectory.step(t), forces[t])
+    for t in np.flatnonzero(ok & ~_in_equilibrium(problems.trajectory, forces)):
+        found[int(t)] = _equilibrium_error(problems.contacts(t), forces[t])
     ok[list(found)] = False
     forces[~ok] = 0.0
     margins[~ok] = 0.0

@@ -125,8 +125,44 @@ class Group:
         return _bmm(self.B, centers[:, None, :])[:, 0] + self.f0
 
 
+class ProblemRows:
+    """What the robust rows of one kind of contact set (number and kinds of contacts,
+    friction, sensors) need at every configuration, for one set of planner options:
+    the rows' layout, the fingers and the ellipsoid's weights. A `Planner` builds it
+    once per kind and reuses it.
+
+    Attributes: layout (`RowLayout`), row_norms (m,), fingers (n_f,), sigma (n_f,) [N],
+    scale (the ellipsoid's radius in sigma), weights (n_f,) scale * sigma [N],
+    normal_bounds ((n,) [rad], or None without contact uncertainty; `uncertainty`).
+    """
+
+    __slots__ = ("layout", "row_norms", "fingers", "sigma", "scale", "weights",
+                 "normal_bounds", "default_rows")
+
+    def __init__(self, contacts, *, min_force: float = 0.5, edges: int = 12,
+                 max_force: float | None = None, confidence: float | None = None,
+                 contact_uncertainty=None, extrinsic_min_force: float = 0.0):
+        uncertainty = ContactUncertainty.of(contact_uncertainty)
+        bounds = None if uncertainty is None else uncertainty.normal_bounds(contacts)
+        self.normal_bounds = bounds if bounds is not None and np.any(bounds > 0) else None
+        self.layout = RowLayout.build(contacts, min_force=min_force, edges=edges,
+                                      max_force=max_force, normal_bounds=self.normal_bounds,
+                                      extrinsic_min_force=extrinsic_min_force)
+        self.row_norms = self.layout.row_norms
+        self.fingers = contacts.finger_indices
+        self.sigma = contacts.sigma[self.fingers]
+        self.scale = confidence_scale(confidence, len(self.fingers))
+        self.weights = self.scale * self.sigma
+        # The cold start's rows, when every contact has a minimum-force row (the
+        # module's default_start): those rows, in order.
+        minimum = np.flatnonzero(self.layout.family == MIN_FORCE)
+        self.default_rows = tuple(minimum.tolist()) \
+            if len(minimum) == contacts.num_contacts else None
+
+
 class RobustProblems:
-    """The robust LPs of every step of a ContactTrajectory.
+    """The robust LPs of every step of a ContactTrajectory (or of one ContactSet, a
+    trajectory of one step).
 
     Attributes: layout (the rows, `RowLayout`), row_norms (m,), normals (T, n, 3),
     fingers, sigma (n_f,), scale, groups (list of Group by dimension), errors
@@ -138,55 +174,61 @@ class RobustProblems:
     def __init__(self, trajectory, *, min_force: float = 0.5, edges: int = 12,
                  max_force: float | None = None, confidence: float | None = None,
                  contact_uncertainty=None, extrinsic_min_force: float = 0.0,
-                 tolerance: float = 1e-9):
+                 tolerance: float = 1e-9, rows: ProblemRows | None = None):
+        """rows: the ProblemRows of these contacts' kind and these options (a Planner's),
+        or None to build them (the options are then used; else `rows` holds them)."""
         self.trajectory = trajectory
         self._directions = None
-        uncertainty = ContactUncertainty.of(contact_uncertainty)
-        bounds = None if uncertainty is None else uncertainty.normal_bounds(trajectory)
-        self.normal_bounds = bounds if bounds is not None and np.any(bounds > 0) else None
-        layout = self.layout = RowLayout.build(trajectory, min_force=min_force, edges=edges,
-                                               max_force=max_force,
-                                               normal_bounds=self.normal_bounds,
-                                               extrinsic_min_force=extrinsic_min_force)
-        T, n = trajectory.num_steps, trajectory.num_contacts
+        if rows is None:
+            rows = ProblemRows(trajectory, min_force=min_force, edges=edges,
+                               max_force=max_force, confidence=confidence,
+                               contact_uncertainty=contact_uncertainty,
+                               extrinsic_min_force=extrinsic_min_force)
+        self.rows = rows
+        layout = self.layout = rows.layout
+        self.normal_bounds = rows.normal_bounds
+        self.row_norms, self.fingers = rows.row_norms, rows.fingers
+        self.sigma, self.scale = rows.sigma, rows.scale
+        normals = trajectory.normals
+        self.normals = normals if normals.ndim == 3 else normals[None]
+        T, n = self.normals.shape[:2]
         self.num_steps, self.num_contacts = T, n
-        self.row_norms = layout.row_norms
-        self.normals = trajectory.normals
-        fingers = self.fingers = trajectory.finger_indices
-        self.sigma = trajectory.sigma[fingers]
-        self.scale = confidence_scale(confidence, len(fingers))
         planes, self.errors = fe_plane_groups(trajectory)
 
-        # D (m, 3n): row r in the frame coordinates of its contact, so that
-        # C_fe = D (F B), d_fe = bounds - D (F f0), the reach = ||D (F B) E diag(r sigma)||.
-        m = layout.num_rows
-        D = np.zeros((m, 3 * n))
-        D[np.arange(m)[:, None], 3 * layout.contact[:, None] + np.arange(3)] = layout.K
+        # Rows in the contacts' frame coordinates (layout.apply): C_fe = K (F B),
+        # d_fe = bounds - K (F f0), the reach = ||K (F B) E diag(r sigma)||.
         frames = np.ascontiguousarray(np.moveaxis(contact_frames(self.normals), 0, -1))
+        self.frames = frames                                # (n, 3, 3, T)
         self.where = np.full(T, -1)
         self.position = np.zeros(T, dtype=int)
         self.groups = []
-        weights = (self.scale * self.sigma)[:, None]
+        fingers, weights = self.fingers, rows.weights[:, None]
         for index, (d, (steps, B, f0)) in enumerate(planes.items()):
             L = len(steps)
             F = frames if L == T else frames[..., steps]     # (n, 3, 3, L)
             B4 = B.reshape(n, 3, d, L)
             FB = (F[:, :, 0, None] * B4[:, None, 0] + F[:, :, 1, None] * B4[:, None, 1]
-                  + F[:, :, 2, None] * B4[:, None, 2]).reshape(3 * n, d, L)  # F_i B_i
+                  + F[:, :, 2, None] * B4[:, None, 2])     # (n, 3, d, L): F_i B_i
             f04 = f0.reshape(n, 3, L)
             Ff0 = (F[:, :, 0] * f04[:, None, 0] + F[:, :, 1] * f04[:, None, 1]
-                   + F[:, :, 2] * f04[:, None, 2]).reshape(3 * n, L)
-            NB = FB[0::3]                                   # (n, d, L): n_i^T B_i
+                   + F[:, :, 2] * f04[:, None, 2])         # (n, 3, L)
+            NB = FB[:, 0]                                   # (n, d, L): n_i^T B_i
             E = np.ascontiguousarray(np.swapaxes(NB[fingers], 0, 1))
-            FBE = _bmm(FB, E * weights)                     # (3n, n_f, L)
-            C_fe = (D @ FB.reshape(3 * n, d * L)).reshape(m, d, L)
-            reach = (D @ FBE.reshape(3 * n, -1)).reshape(m, len(fingers), L)
-            h = layout.bounds[:, None] - D @ Ff0 + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
+            FBE = _bmm(FB.reshape(3 * n, d, L), E * weights)  # (3n, n_f, L)
+            C_fe = layout.apply(FB)
+            reach = layout.apply(FBE.reshape(n, 3, -1, L))
+            h = layout.bounds[:, None] - layout.apply(Ff0) \
+                + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
             cost = np.sum(NB, axis=0)                       # B^T (stacked normals)
             self.groups.append(Group(d, steps, B, f0, E, C_fe, h, cost,
                                      lp_tolerance(cost, h, tolerance)))
             self.where[steps] = index
             self.position[steps] = np.arange(L)
+
+    def contacts(self, step):
+        """The ContactSet of one step."""
+        trajectory = self.trajectory
+        return trajectory.step(step) if trajectory.positions.ndim == 3 else trajectory
 
     def lp(self, step):
         """(cost, C_fe, h) of one step's LP (contiguous copies)."""
@@ -202,13 +244,14 @@ class RobustProblems:
         minimum-force rows, so this basis is dual feasible (duals 1 and 0) and the
         simplex starts there, whatever the FE-plane's coordinates. Else None (HiGHS
         solves it)."""
-        family = self.layout.family
-        rows = [int(r) for r in np.flatnonzero(family == MIN_FORCE)]
+        rows = self.rows.default_rows
         d = self.groups[self.where[step]].dimension
-        if len(rows) != self.num_contacts or len(rows) > d:
+        if rows is None or len(rows) > d:
             return None
+        if len(rows) == d:
+            return rows
         _, C_fe, _ = self.lp(step)
-        rows = complete_basis(C_fe, rows, np.flatnonzero(family != MIN_FORCE))
+        rows = complete_basis(C_fe, rows, np.flatnonzero(self.layout.family != MIN_FORCE))
         return None if rows is None else tuple(rows)
 
     def plane(self, step) -> FEPlane:
@@ -220,7 +263,7 @@ class RobustProblems:
     def constraints(self, step) -> ConstraintSet:
         layout = self.layout
         if self._directions is None:  # every step's rows (T, m, 3), made on first use
-            self._directions = layout.directions(contact_frames(self.normals))
+            self._directions = layout.directions(np.moveaxis(self.frames, -1, 0))
         return ConstraintSet(self._directions[step], layout.contact, layout.bounds,
                              layout.family, self.num_contacts)
 
@@ -310,11 +353,14 @@ class RobustProblem:
             f"{margin:.4g} N, bound by {description}",
             binding=families, best_margin=margin, description=description)
 
-    def solve(self, objective: str = "min_normal_force", *, warm_start=None) -> Plan:
-        """The plan of `objective` (see planning.plan_forces); raises PlanningError."""
+    def solve(self, objective: str = "min_normal_force", *, warm_start=None,
+              fallback_basis=None) -> Plan:
+        """The plan of `objective` (see planning.plan_forces); raises PlanningError.
+        warm_start, fallback_basis: rows to start the LP from (`lp.solve_lp`)."""
         if objective == "min_normal_force":
             try:
-                result = solve_lp(self.cost, self.C_fe, self.h, basis=warm_start)
+                result = solve_lp(self.cost, self.C_fe, self.h, basis=warm_start,
+                                  fallback_basis=fallback_basis)
             except LPError:
                 raise self.infeasible() from None
             if result.status != OPTIMAL:  # infeasible (or unbounded: normal forces are >= 0)
