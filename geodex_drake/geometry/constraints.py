@@ -93,12 +93,13 @@ class RowLayout:
         dense (m x 3n) product, so it costs O(m) per column."""
         n, k = X.shape[0], self.edges
         columns = X.reshape(n, 3, -1)
-        friction = self.K[:n * k, 0].reshape(n, k, 1) * columns[:, None, 0] \
-            + self.K[:k, 1:] @ columns[:, 1:]                        # (n, k, R)
+        out = np.empty((self.num_rows, columns.shape[2]))
+        np.matmul(self.K[:n * k].reshape(n, k, 3), columns,
+                  out=out[:n * k].reshape(n, k, -1))
         normal = self.family != FRICTION
-        rows = [friction.reshape(n * k, -1),
-                self.K[normal, 0, None] * columns[self.contact[normal], 0]]
-        return np.concatenate(rows).reshape((self.num_rows,) + X.shape[2:])
+        np.multiply(self.K[normal, 0, None], columns[self.contact[normal], 0],
+                    out=out[n * k:])
+        return out.reshape((self.num_rows,) + X.shape[2:])
 
     def directions(self, frames) -> np.ndarray:
         """u_r = K[r] F_c for frames (..., n, 3, 3): (..., m, 3)."""

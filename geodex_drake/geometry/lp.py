@@ -36,6 +36,10 @@ OPTIMAL, INFEASIBLE, UNBOUNDED = "optimal", "infeasible", "unbounded"
 
 # Reduced costs within this (relative) of the steepest count as equal in Dantzig's rule.
 _TIE = 1e-9
+# Above this many variables the simplex updates its basis inverse at each pivot (O(d^2))
+# and rebuilds it every _REFACTOR pivots; below, a fresh inverse costs as little.
+_UPDATE_DIMENSION = 12
+_REFACTOR = 16
 # The tolerance (relative to the problem's scale) that HiGHS's answers are certified
 # to: its own primal and dual feasibility tolerances are 1e-7.
 _HIGHS_TOLERANCE = 1e-7
@@ -68,13 +72,18 @@ def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
              tolerance: float = 1e-9) -> LPResult:
     """Solves min w^T x s.t. G x >= h; `basis` (d row indices) warm-starts it. Where
     `basis` is not dual feasible (a warm start after the problem moved too far), the dual
-    simplex starts from `fallback_basis` instead, if given and dual feasible (e.g. the
-    planner's minimum-force rows), before HiGHS is asked.
+    simplex starts from `fallback_basis` instead (rows, or a function of no arguments
+    that returns them or None, called only then), if dual feasible (e.g. the planner's
+    minimum-force rows), before HiGHS is asked. From the fallback, a cold start whose
+    duals are 0 on most of its rows, the simplex stalls on large problems, so it gets
+    at most `cold_pivot_limit(d)` pivots before HiGHS decides.
 
     Returns a certified LPResult; raises LPError if HiGHS cannot decide."""
     w, G, h = (np.asarray(a, dtype=float) for a in (w, G, h))
     tol = float(lp_tolerance(w, h, tolerance))
-    for start in (basis, fallback_basis):
+    for start, max_pivots in ((basis, None), (fallback_basis, cold_pivot_limit(G.shape[1]))):
+        if callable(start):
+            start = start()
         if not _is_basis(start, G.shape):
             continue
         start = [int(i) for i in start]
@@ -82,18 +91,27 @@ def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
         if _certificate_holds(G, h, x, y, start, tol):
             return LPResult(OPTIMAL, x, tuple(start), y, 0)
         if y is not None and y.min() >= -tol:  # dual feasible: pivot from it
-            result = _dual_simplex(w, G, h, start, tol)
+            result = _dual_simplex(w, G, h, start, tol, max_pivots)
             if result is not None:
                 return result
             break  # a stall, or a claim of infeasibility: HiGHS decides
     return _highs(w, G, h, tol / tolerance * _HIGHS_TOLERANCE)
 
 
-def _dual_simplex(w, G, h, start, tol) -> LPResult | None:
+def cold_pivot_limit(dimension: int) -> int:
+    """The most pivots the simplex makes from a cold start in `dimension` variables
+    before HiGHS decides: a few per variable (from the minimum-force rows the benchmark's
+    grasps take 6-19 pivots up to 6 contacts, d <= 12, but 612 at d = 30 and 1587 at
+    d = 42, where one HiGHS call costs a few ms; docs/notes/planner_speed.md)."""
+    return 2 * dimension + 20
+
+
+def _dual_simplex(w, G, h, start, tol, max_pivots=None) -> LPResult | None:
     """The certified optimum reached by the simplex on the dual from a dual-feasible
-    basis, or None where HiGHS must decide (stalled, singular, or no optimum)."""
+    basis, or None where HiGHS must decide (stalled, singular, no optimum, or not
+    reached within max_pivots)."""
     try:
-        status, final, pivots = _simplex(G, w, h, start, tol)
+        status, final, pivots = _simplex(G, w, h, start, tol, max_pivots)
     except np.linalg.LinAlgError:
         return None
     if status != OPTIMAL:  # the dual looks unbounded (primal infeasible), or stalled
@@ -170,6 +188,9 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
     primal slacks G x - h. A negative slack enters; the ratio test on y_B picks the row
     that leaves.
 
+    For d > _UPDATE_DIMENSION, G_B^-1 is updated at each pivot (a row of G_B replaced:
+    O(d^2)) and rebuilt every _REFACTOR pivots; the final basis is certified by its
+    caller with a fresh inverse.
     Dantzig's rule (the lowest index among reduced costs equal to rounding, so that
     two computations of the same problem in rotated coordinates pivot alike),
     switching to Bland's rule after degenerate pivots, prevents cycling.
@@ -179,12 +200,14 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
     basis = list(basis)
     max_pivots = max_pivots or 50 * (m + d)
     degenerate_run = 0
+    update = d > _UPDATE_DIMENSION
+    G_B_inv = _inv(G[basis])
     for pivot in range(max_pivots):
-        G_B_inv = _inv(G[basis])
+        if pivot and not (update and pivot % _REFACTOR):
+            G_B_inv = _inv(G[basis])
         reduced = G @ (G_B_inv @ h[basis]) - h
-        reduced[basis] = 0.0
         lowest = int(reduced.argmin())
-        if not reduced[lowest] < -tol:
+        if not reduced[lowest] < -tol:  # basis rows' slacks are 0 to rounding
             return OPTIMAL, basis, pivot
         if degenerate_run > d:  # Bland's rule: lowest index enters
             entering = int((reduced < -tol).argmax())
@@ -193,7 +216,8 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
             near = reduced <= reduced[lowest] + _TIE * max(1.0, -float(reduced[lowest]))
             entering = int(near.argmax())
         # The ratio test, on Python floats (d is small).
-        direction = (G[entering] @ G_B_inv).tolist()
+        row = G[entering] @ G_B_inv
+        direction = row.tolist()
         threshold = 1e-12 * max(1.0, max(abs(v) for v in direction))
         ratios = [max(y, 0.0) / v if v > threshold else np.inf
                   for y, v in zip((w @ G_B_inv).tolist(), direction)]
@@ -204,6 +228,10 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
         leaving = min(ties, key=basis.__getitem__)  # Bland's tie-break
         degenerate_run = degenerate_run + 1 if step <= tol else 0
         basis[leaving] = entering
+        if update:  # row l of G_B becomes G[entering]: with r = G[entering] G_B^-1,
+            # G_B'^-1 = G_B^-1 - G_B^-1[:, l] (r - e_l) / r_l
+            row[leaving] -= 1.0
+            G_B_inv = G_B_inv - np.multiply.outer(G_B_inv[:, leaving] / direction[leaving], row)
     return None, basis, max_pivots
 
 
@@ -271,17 +299,27 @@ def _highs(w, G, h, tol) -> LPResult:
 
 def complete_basis(G, rows, candidates) -> list | None:
     """`rows` of G (assumed independent) completed to a basis, d independent rows, by
-    the first of `candidates` that add to their span; None if they do not reach d."""
+    the first of `candidates` that add to their span; None if they do not reach d.
+    (Gram-Schmidt on every candidate at once: a candidate's residual against the span
+    only shrinks as the span grows, so the first candidate whose residual is still
+    significant is the one a pass through them in order would take next.)"""
     d = G.shape[1]
     rows = [int(r) for r in rows]
     if len(rows) == d:
         return rows
-    Q = np.linalg.qr(G[rows].T)[0] if rows else np.zeros((d, 0))
-    for r in candidates:
-        if len(rows) == d:
-            break
-        residual = G[r] - Q @ (Q.T @ G[r])
-        if np.linalg.norm(residual) > 1e-6 * np.linalg.norm(G[r]):
-            rows.append(int(r))
-            Q = np.column_stack([Q, residual / np.linalg.norm(residual)])
-    return rows if len(rows) == d else None
+    candidates = np.asarray(candidates, dtype=int)
+    residuals = G[candidates]
+    significant = 1e-6 * np.linalg.norm(residuals, axis=1)
+    if rows:
+        Q = np.linalg.qr(G[rows].T)[0]
+        residuals = residuals - (residuals @ Q) @ Q.T
+    while len(rows) < d:
+        norms = np.sqrt(np.einsum("ij,ij->i", residuals, residuals))
+        added = norms > significant
+        first = int(added.argmax())
+        if not added[first]:
+            return None
+        rows.append(int(candidates[first]))
+        q = residuals[first] / norms[first]
+        residuals = residuals - np.multiply.outer(residuals @ q, q)
+    return rows

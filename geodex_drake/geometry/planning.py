@@ -38,6 +38,7 @@ positions).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -336,7 +337,7 @@ def _plan_run(problems, objective, errors, *, offset=0, warm_start=None) -> list
         try:
             problem = problems.problem(t)
             plan = problem.solve(objective, warm_start=warm_start,
-                                 fallback_basis=problems.default_start(t))
+                                 fallback_basis=functools.partial(problems.default_start, t))
             contacts = problems.contacts(t)
             if not _in_equilibrium(contacts, plan.forces[None])[0]:
                 raise _equilibrium_error(contacts, plan.forces)
@@ -396,10 +397,9 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
             window = max(_MIN_WINDOW if group.dimension <= 8 else 16, 4 * accepted)
         cost, C_fe, h = problems.lp(t)
         warm = basis is not None and len(basis) == group.dimension
-        default = problems.default_start(t)
         try:
-            result = solve_lp(cost, C_fe, h, basis=basis if warm else default,
-                              fallback_basis=default if warm else None)
+            result = solve_lp(cost, C_fe, h, basis=basis if warm else None,
+                              fallback_basis=functools.partial(problems.default_start, t))
         except LPError:
             result = None
         if result is None or result.status != OPTIMAL:
