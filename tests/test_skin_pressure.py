@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from geodex_drake.models.taxels import TaxelLayout
-from geodex_drake.sensing.skin_pressure import (SkinSamples, contact_shift, convex_planes,
-                                                signed_distance, skin_on_shape_load)
+from geodex_drake.sensing.skin_pressure import (SkinPress, SkinSamples, contact_shift,
+                                                contact_shifts, convex_planes,
+                                                signed_distance, skin_on_shape_load,
+                                                skin_on_shapes_load)
 
 LAYOUT = TaxelLayout.load()
 STIFFNESS = 5e5 / LAYOUT.radius  # E / r [Pa/m], the hand model's skin
@@ -156,3 +158,48 @@ def test_convex_planes_need_a_polytope():
         convex_planes(np.eye(3), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="nonzero outward normal"):
         convex_planes(np.zeros((4, 3)), np.zeros((4, 3)))
+
+
+def test_contact_shifts_of_several_sets_are_each_sets_shift():
+    """The sets' shifts at once are each set's contact_shift (to rounding: each set's sums
+    are taken from running sums over all the sets); an empty or unloadable set is NaN."""
+    rng = np.random.default_rng(5)
+    depths = rng.uniform(-3e-3, 1e-3, 900)
+    areas = rng.uniform(1e-7, 3e-7, 900)
+    group = rng.integers(0, 3, 900)             # sets 0-2 mixed; set 3 empty
+    depths[group == 2] = np.nan                  # set 2: no finite depth
+    volumes = np.array([1e-10, 3e-9, 1e-10, 1e-10])
+    shifts = contact_shifts(depths, areas, volumes, group)
+    for k in (0, 1):
+        in_k = group == k
+        alone = contact_shift(depths[in_k], areas[in_k], volumes[k])
+        np.testing.assert_allclose(shifts[k], alone, rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose((areas[in_k] * np.maximum(depths[in_k] + shifts[k], 0)).sum(),
+                                   volumes[k], rtol=1e-12)
+    assert np.isnan(shifts[2]) and np.isnan(shifts[3])
+
+
+def test_presses_at_once_are_each_press_alone(samples):
+    """skin_on_shapes_load of presses on two shapes, one with no force and one whose shift
+    needs the whole skin (max_shift below it), gives each press's skin_on_shape_load."""
+    box = ("box", (0.2, 0.2, 0.1))
+    down = np.diag([1.0, -1.0, -1.0])
+    side = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # pad down
+    top = 0.05 + LAYOUT.radius
+    presses = [SkinPress(*box, down, np.array([0.0, 0.0, top - 5e-4]), 3.0, STIFFNESS),
+               SkinPress(*box, side, np.array([0.01, 0.02, top - 2e-4]), 2.0, STIFFNESS),
+               SkinPress(*box, side, np.array([0.01, 0.02, top - 2e-4]), 0.0, STIFFNESS),
+               SkinPress("sphere", (0.03,), down, np.array([0.0, 0.0, 0.03 + LAYOUT.radius
+                                                            - 3e-4]), 1.5, STIFFNESS),
+               SkinPress(*box, side, np.array([-0.02, 0.0, top - 1e-4]), 6.0, STIFFNESS)]
+    for max_shift in (0.001, 0.0002):            # 0.2 mm: some presses need the whole skin
+        together = skin_on_shapes_load(LAYOUT, samples, presses, max_shift=max_shift)
+        for press, load in zip(presses, together):
+            alone = skin_on_shape_load(LAYOUT, samples, press.shape, press.size, press.R_GF,
+                                       press.p_GF, press.normal_force, press.stiffness,
+                                       max_shift=max_shift)
+            for field in ("forces", "covered_areas", "load_normals"):
+                np.testing.assert_allclose(getattr(load, field), getattr(alone, field),
+                                           rtol=1e-10, atol=1e-14)
+            np.testing.assert_allclose(load.forces.sum(), press.normal_force, rtol=1e-12)
+    assert together[2].forces.sum() == 0.0

@@ -151,7 +151,7 @@ def convex_planes(normals, points) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _radial(offset, radius):
-    length = np.sqrt((offset**2).sum(axis=1))
+    length = np.sqrt(_row_sum_of_squares(offset))
     safe = np.where(length > 0, length, 1.0)
     normal = np.where((length > 0)[:, None], offset / safe[:, None], [0.0, 0.0, 1.0])
     return length - radius, normal
@@ -160,17 +160,29 @@ def _radial(offset, radius):
 def _box(p, half, with_normals=True):
     q = np.abs(p) - half
     outside = np.maximum(q, 0.0)
-    out_length = np.sqrt((outside**2).sum(axis=1))
-    distance = out_length + np.minimum(q.max(axis=1), 0.0)
+    out_length = np.sqrt(_row_sum_of_squares(outside))
+    largest = _row_max(q)
+    distance = out_length + np.minimum(largest, 0.0)
     if not with_normals:  # the hot path: most points only need the distance
         return distance, None
     sign = np.where(p < 0, -1.0, 1.0)
     # outside: along the offset from the box; inside: the nearest face's normal
-    face = q == q.max(axis=1, keepdims=True)
+    face = q == largest[:, None]
     face &= np.cumsum(face, axis=1) == 1  # one face where two are equally near
     normal = sign * np.where((out_length > 0)[:, None],
                              outside / np.where(out_length > 0, out_length, 1.0)[:, None], face)
     return distance, normal
+
+
+def _row_sum_of_squares(v):
+    """sum_k v[:, k]^2 of an (M, 3) array, as (v.^2).sum(axis=1) sums them (in order),
+    by columns: numpy reduces a short last axis slowly."""
+    return v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
+
+
+def _row_max(v):
+    """v.max(axis=1) of an (M, 3) array, by columns (as _row_sum_of_squares)."""
+    return np.maximum(np.maximum(v[:, 0], v[:, 1]), v[:, 2])
 
 
 def _cylinder(p, radius, half_length):
@@ -190,6 +202,20 @@ def _cylinder(p, radius, half_length):
     return out_length + inside, normal
 
 
+@dc.dataclass(frozen=True)
+class SkinPress:
+    """One fingertip's skin pressed onto one shape (`skin_on_shape_load`'s arguments):
+    shape, size (`signed_distance`), the fingertip's pose in G, R_GF (3, 3) and p_GF (3,)
+    [m], normal_force [N], stiffness E / r [Pa/m]."""
+
+    shape: str
+    size: object
+    R_GF: np.ndarray
+    p_GF: np.ndarray
+    normal_force: float
+    stiffness: float
+
+
 def skin_on_shape_load(layout: TaxelLayout, samples: SkinSamples, shape: str, size,
                        R_GF, p_GF, normal_force: float, stiffness: float, *,
                        max_shift: float = 0.001) -> TaxelLoad:
@@ -200,35 +226,83 @@ def skin_on_shape_load(layout: TaxelLayout, samples: SkinSamples, shape: str, si
     Only the blocks of points that can touch are pressed: a signed distance changes no
     faster than the distance, so a block whose centre is D from the shape has no point
     nearer than D - block_reach; those with D - block_reach < max_shift [m] are taken, and
-    if the solved shift is larger than that, the whole skin is."""
-    load = TaxelLoad.zeros(layout.num_taxels)
-    if not float(normal_force) > 0:
-        return load
-    R_GF, p_GF = np.asarray(R_GF, dtype=float), np.asarray(p_GF, dtype=float)
-    centre_distance, _ = signed_distance(shape, size, samples.block_centres @ R_GF.T + p_GF,
-                                         with_normals=False)
-    near = centre_distance - samples.block_reach < max_shift
-    volume = float(normal_force) / float(stiffness)
-    for chosen in (np.flatnonzero(near[samples.block]), None):
-        whole = chosen is None
-        if whole:
-            chosen = np.arange(len(samples.areas))
-        points_G = samples.points_F[chosen] @ R_GF.T + p_GF
-        distance, _ = signed_distance(shape, size, points_G, with_normals=False)
-        if not whole:  # a point farther than max_shift cannot touch if the shift is less
-            close = distance < max_shift
-            chosen, points_G, distance = chosen[close], points_G[close], distance[close]
-        areas = samples.areas[chosen]
-        shift = contact_shift(-distance, areas, volume)
-        if shift is None and whole:
-            return load
-        if whole or (shift is not None and shift < max_shift):
-            break
-    touching = -distance + shift > 0
+    if the solved shift is larger than that, the whole skin is. (One press of
+    `skin_on_shapes_load`.)"""
+    return skin_on_shapes_load(layout, samples, [SkinPress(
+        shape, size, R_GF, p_GF, normal_force, stiffness)], max_shift=max_shift)[0]
+
+
+def skin_on_shapes_load(layout: TaxelLayout, samples: SkinSamples, presses, *,
+                        max_shift: float = 0.001) -> list[TaxelLoad]:
+    """`skin_on_shape_load` of each SkinPress in `presses` (one TaxelLoad each, in order),
+    in one pass over the presses of one shape: the same numbers, to rounding (the sums
+    are taken over all the presses' points at once, so they may round differently),
+    with a few numpy calls per shape instead of per press."""
+    presses = list(presses)
+    loads = [TaxelLoad.zeros(layout.num_taxels) for _ in presses]
+    groups = {}  # the presses on one shape (equal sizes): one signed distance call
+    for index, press in enumerate(presses):
+        if float(press.normal_force) > 0:
+            size_key = tuple(np.asarray(part, dtype=float).tobytes() for part in press.size)
+            groups.setdefault((press.shape, size_key), []).append(index)
+    for indices in groups.values():
+        retry = _press_shape(layout, samples, [presses[i] for i in indices],
+                             [loads[i] for i in indices], max_shift, whole=False)
+        if retry:  # shifts beyond max_shift: the whole skin
+            _press_shape(layout, samples, [presses[indices[j]] for j in retry],
+                         [loads[indices[j]] for j in retry], max_shift, whole=True)
+    return loads
+
+
+def _press_shape(layout, samples, presses, loads, max_shift, *, whole) -> list[int]:
+    """Adds each press's load (all on one shape) to `loads`; with `whole`, over the whole
+    skin, otherwise over the blocks near the shape, returning the presses (indices into
+    `presses`) whose shift exceeds max_shift or has no touching point there: those need
+    the whole skin."""
+    shape, size = presses[0].shape, presses[0].size
+    K, num_points = len(presses), len(samples.areas)
+    R = np.array([np.asarray(press.R_GF, dtype=float) for press in presses])   # (K, 3, 3)
+    p = np.array([np.asarray(press.p_GF, dtype=float) for press in presses])   # (K, 3)
+    if whole:
+        press, chosen = np.repeat(np.arange(K), num_points), np.tile(np.arange(num_points), K)
+    else:
+        centres_G = samples.block_centres @ R.transpose(0, 2, 1) + p[:, None, :]
+        centre_distance, _ = signed_distance(shape, size, centres_G.reshape(-1, 3),
+                                             with_normals=False)
+        near = (centre_distance.reshape(K, -1) - samples.block_reach) < max_shift
+        press, chosen = np.nonzero(near[:, samples.block])   # press by press
+    ends = np.cumsum(np.bincount(press, minlength=K))
+    points_G = np.concatenate([samples.points_F[c] @ R[k].T + p[k] for k, c in
+                               enumerate(np.split(chosen, ends[:-1]))])
+    distance, _ = signed_distance(shape, size, points_G, with_normals=False)
+    if not whole:  # a point farther than max_shift cannot touch if the shift is less
+        close = distance < max_shift
+        press, chosen, points_G, distance = press[close], chosen[close], points_G[close], \
+            distance[close]
+    areas = samples.areas[chosen]
+    volumes = np.array([float(q.normal_force) / float(q.stiffness) for q in presses])
+    shifts = contact_shifts(-distance, areas, volumes, press)
+    if whole:
+        retry = []
+    else:
+        retry = np.flatnonzero(~(shifts < max_shift)).tolist()  # NaN (none) included
+        shifts[retry] = np.nan
+    done = np.isfinite(shifts)
+    touching = done[press] & (-distance + np.where(done, shifts, 0.0)[press] > 0)
+    press, chosen = press[touching], chosen[touching]
     _, outward_G = signed_distance(shape, size, points_G[touching])
-    return taxel_load(layout, areas[touching], samples.taxel[chosen][touching],
-                      stiffness * (-distance[touching] + shift), -outward_G @ R_GF,
-                      normal_force)
+    normals_F = np.empty_like(outward_G)
+    for k in np.flatnonzero(done):
+        rows = press == k
+        normals_F[rows] = -outward_G[rows] @ R[k]
+    stiffness = np.array([float(q.stiffness) for q in presses])
+    pressures = stiffness[press] * (-distance[touching] + shifts[press])
+    normal_forces = np.array([float(q.normal_force) for q in presses])
+    for k, load in zip(np.flatnonzero(done), _taxel_loads(
+            layout, areas[touching], samples.taxel[chosen], pressures, normals_F,
+            normal_forces, press, K)[done]):
+        loads[k] += load
+    return retry
 
 
 def taxel_load(layout: TaxelLayout, areas, taxel, pressures, normals_F,
@@ -237,34 +311,77 @@ def taxel_load(layout: TaxelLayout, areas, taxel, pressures, normals_F,
     (M,) [Pa] > 0, normals_F (M, 3) the load's direction out of the skin (the object's
     inward normal); the forces are scaled to sum to `normal_force` [N] exactly (they do
     to round-off when the pressures come from `contact_shift`)."""
+    return _taxel_loads(layout, areas, taxel, pressures, normals_F, [normal_force],
+                        np.zeros(len(np.atleast_1d(areas)), dtype=int), 1)[0]
+
+
+def _taxel_loads(layout, areas, taxel, pressures, normals_F, normal_forces, press, K):
+    """`taxel_load` of K presses at once, each sample in press[j]: an array of K
+    TaxelLoads (objects)."""
     n = layout.num_taxels
-    forces = np.asarray(pressures, dtype=float) * np.asarray(areas, dtype=float)
-    forces *= float(normal_force) / forces.sum()
+    areas = np.asarray(areas, dtype=float)
+    forces = np.asarray(pressures, dtype=float) * areas
+    totals = np.bincount(press, weights=forces, minlength=K)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a press with no sample: unused
+        forces *= (np.asarray(normal_forces, dtype=float) / totals)[press]
     weighted = forces[:, None] * np.asarray(normals_F, dtype=float)
-    return TaxelLoad(
-        forces=np.bincount(taxel, weights=forces, minlength=n),
-        covered_areas=np.bincount(taxel, weights=areas, minlength=n),
-        load_normals=np.stack([np.bincount(taxel, weights=weighted[:, k], minlength=n)
-                               for k in range(3)], axis=1))
+    bins = press * n + np.asarray(taxel)
+
+    def per_press(weights):
+        return np.bincount(bins, weights=weights, minlength=K * n).reshape(K, n)
+
+    forces_, covered = per_press(forces), per_press(areas)
+    normals_ = np.stack([per_press(weighted[:, k]) for k in range(3)], axis=2)
+    out = np.empty(K, dtype=object)
+    for k in range(K):
+        out[k] = TaxelLoad(forces=forces_[k], covered_areas=covered[k],
+                           load_normals=normals_[k])
+    return out
 
 
 def contact_shift(depths, areas, volume: float):
     """The shift s with sum_j areas_j max(0, depths_j + s) = volume [m^3] (> 0), exactly
     (the sum is piecewise linear and increasing in s); None if nothing can carry it (no
     finite depth)."""
+    shift = contact_shifts(depths, areas, [volume], np.zeros(len(np.atleast_1d(depths)),
+                                                             dtype=int))[0]
+    return None if np.isnan(shift) else float(shift)
+
+
+def contact_shifts(depths, areas, volumes, group) -> np.ndarray:
+    """`contact_shift` of several sets of samples at once: sample j belongs to set
+    group[j] (0 .. G - 1, G = len(volumes)); returns the G shifts [m], NaN for a set
+    that nothing can carry (no finite depth, or a volume not > 0)."""
     depths = np.asarray(depths, dtype=float)
-    finite = np.isfinite(depths)
-    if not finite.any() or not volume > 0:
-        return None
-    order = np.argsort(-depths[finite])
-    d = depths[finite][order]
+    volumes = np.asarray(volumes, dtype=float)
+    group = np.asarray(group)
+    shifts = np.full(len(volumes), np.nan)
+    finite = np.isfinite(depths) & (volumes > 0)[group]
+    if not finite.any():
+        return shifts
+    g = group[finite]
+    order = np.lexsort((-depths[finite], g))  # by set, then deepest first
+    g, d = g[order], depths[finite][order]
     a = np.asarray(areas, dtype=float)[finite][order]
-    area_sum = np.cumsum(a)
-    moment_sum = np.cumsum(a * d)
-    # With the k deepest samples in contact: s_k = (volume - moment_k) / area_k, valid
-    # when d_k + s_k >= 0 (the k-th is in) and d_{k+1} + s_k <= 0 (the next is out).
-    shift = (volume - moment_sum) / area_sum
-    next_depth = np.append(d[1:], -np.inf)
+    last = np.empty(len(g), dtype=bool)      # the last (shallowest) sample of its set
+    np.not_equal(g[1:], g[:-1], out=last[:-1])
+    last[-1] = True
+    ends = np.flatnonzero(last)
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    area_sum, moment_sum = np.cumsum(a), np.cumsum(a * d)
+    if len(starts) > 1:  # each set's sums from its first sample
+        before = np.repeat(np.arange(len(starts)), ends - starts + 1)
+        area_sum -= np.concatenate(([0.0], area_sum[ends[:-1]]))[before]
+        moment_sum -= np.concatenate(([0.0], moment_sum[ends[:-1]]))[before]
+    # With the k deepest samples of a set in contact: s_k = (volume - moment_k) / area_k,
+    # valid when d_k + s_k >= 0 (the k-th is in) and d_{k+1} + s_k <= 0 (the next is out).
+    shift = (volumes[g] - moment_sum) / area_sum
+    next_depth = np.empty(len(d))
+    next_depth[:-1] = d[1:]
+    next_depth[last] = -np.inf
     valid = (d + shift >= 0) & (next_depth + shift <= 0)
-    k = int(np.argmax(valid)) if valid.any() else len(d) - 1
-    return float(shift[k])
+    # each set's first valid sample (none valid: its last, all in)
+    chosen = np.minimum.reduceat(np.where(valid, np.arange(len(d)), ends[np.cumsum(last) - last]),
+                                 starts)
+    shifts[g[starts]] = shift[chosen]
+    return shifts
