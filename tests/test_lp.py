@@ -156,19 +156,23 @@ def test_batched_check_equals_the_single_certificate(d):
     h = np.stack([p[2] for p in problems], axis=-1)
     basis = solve_lp(*problems[0]).basis
     tol = np.full(L, 1e-9 * 10)
-    for by_step in (None, np.ascontiguousarray(np.moveaxis(G, -1, 0))):
-        good, x, slack = check_basis(G, h, w, tol, basis, by_step)
-        assert good[0] and not good.all()
-        for k, (wk, Gk, hk) in enumerate(problems):
-            warm = solve_lp(wk, Gk, hk, basis=basis, tolerance=1e-8)
-            assert good[k] == (warm.solver == "basis"), k
-            if good[k]:
-                np.testing.assert_allclose(x[:, k], warm.x, atol=1e-10)
-                np.testing.assert_allclose(slack[:, k], Gk @ warm.x - hk, atol=1e-10)
+    rows = list(basis)
+
+    def slacks(x):
+        return np.einsum("mdl,dl->ml", G, x) - h
+
+    good, x, slack = check_basis(G[rows], h[rows], w, tol, slacks, basis)
+    assert good[0] and not good.all()
+    for k, (wk, Gk, hk) in enumerate(problems):
+        warm = solve_lp(wk, Gk, hk, basis=basis, tolerance=1e-8)
+        assert good[k] == (warm.solver == "basis"), k
+        if good[k]:
+            np.testing.assert_allclose(x[:, k], warm.x, atol=1e-10)
+            np.testing.assert_allclose(slack[:, k], Gk @ warm.x - hk, atol=1e-10)
     singular = G.copy()
     singular[list(basis), :, 3] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
-        check_basis(singular, h, w, tol, basis)
+        check_basis(singular[rows], h[rows], w, tol, slacks, basis)
 
 
 @pytest.mark.parametrize("d", [1, 2, 3, 4])

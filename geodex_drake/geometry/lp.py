@@ -140,37 +140,33 @@ def _certificate_holds(G, h, x, y, rows, tol) -> bool:
     return bool(slack.min() >= -tol and abs(slack[rows]).max() <= tol and y.min() >= -tol)
 
 
-def check_basis(G, h, w, tol, basis, G_by_step=None):
-    """`_certificate_holds` for one LP basis (d row indices) on a run of L problems at once.
+def check_basis(G_B, h_B, w, tol, slacks, rows):
+    """`_certificate_holds` for one LP basis on a run of L problems at once.
 
-    G (m, d, L), h (m, L), w (d, L), tol (L,), step axis last (and optionally the
-    same G as (L, m, d), faster for large d). The basis is optimal where its vertex x
-    (G_B x = h_B) satisfies every row (the basis rows with equality) and its duals y
-    (G_B^T y = w) are >= 0, all to within tol, with every value finite.
+    G_B (d, d, L) the basis rows of each problem, h_B (d, L) their bounds, w (d, L),
+    tol (L,), step axis last; slacks: a function of the vertices x (d, L) that returns
+    every row's slack G x - h (m, L) (so G itself need not be stored); rows: the basis
+    row indices. The basis is optimal where its vertex x (G_B x = h_B) satisfies every
+    row (the basis rows with equality) and its duals y (G_B^T y = w) are >= 0, all to
+    within tol, with every value finite.
     Returns (good (L,) bool, x (d, L), slack (m, L) = G x - h).
     Raises LinAlgError if a basis matrix is exactly singular.
     """
-    rows = np.asarray(basis)
-    if len(rows) == 3:
-        cof, det = _inverse_parts(G[rows])
+    if len(G_B) == 3:
+        cof, det = _inverse_parts(G_B)
         if not np.all(det):
             raise np.linalg.LinAlgError("Singular matrix")
         inverse_det = 1.0 / det
-        x = np.einsum("jil,jl->il", cof, h[rows]) * inverse_det
+        x = np.einsum("jil,jl->il", cof, h_B) * inverse_det
         y = np.einsum("ijl,jl->il", cof, w) * inverse_det
     else:
-        G_B = G_by_step[:, rows] if G_by_step is not None else np.moveaxis(G[rows], -1, 0)
-        x = np.linalg.solve(G_B, h[rows].T[:, :, None])[:, :, 0].T
-        y = np.linalg.solve(np.swapaxes(G_B, 1, 2), w.T[:, :, None])[:, :, 0].T
-    if G_by_step is not None:
-        slack = (G_by_step @ x.T[:, :, None])[:, :, 0].T - h
-    elif G.shape[1] <= 8:
-        slack = np.einsum("mdl,dl->ml", G, x) - h
-    else:
-        slack = (np.moveaxis(G, -1, 0) @ x.T[:, :, None])[:, :, 0].T - h
+        inverse = np.linalg.inv(np.moveaxis(G_B, -1, 0))        # (L, d, d)
+        x = np.einsum("lij,jl->il", inverse, h_B)
+        y = np.einsum("lji,jl->il", inverse, w)
+    slack = slacks(x)
     # Comparisons with NaN are False, so a non-finite x or y is never good.
     good = (y >= -tol).all(axis=0) & (slack >= -tol).all(axis=0) & \
-        (np.abs(slack[rows]) <= tol).all(axis=0)
+        (np.abs(slack[np.asarray(rows)]) <= tol).all(axis=0)
     return good, x, slack
 
 

@@ -438,9 +438,9 @@ def _check_run(group, k0, k1, basis, centers, slacks) -> int:
     """Certifies `basis` on the group's problems k0..k1-1; stores the centres and
     slacks of the leading run where it is optimal and returns that run's length."""
     try:
-        by_step = group.C_fe_by_step()[k0:k1] if group.dimension > 8 else None
-        good, x, slack = check_basis(group.C_fe[:, :, k0:k1], group.h[:, k0:k1],
-                                     group.cost[:, k0:k1], group.tol[k0:k1], basis, by_step)
+        good, x, slack = check_basis(group.basis_rows(basis, k0, k1), group.h[basis, k0:k1],
+                                     group.cost[:, k0:k1], group.tol[k0:k1],
+                                     lambda x: group.slacks(x, k0, k1), basis)
     except np.linalg.LinAlgError:  # an exactly singular basis matrix: solve there
         return 0
     accepted = int(np.argmin(good)) if not good.all() else k1 - k0

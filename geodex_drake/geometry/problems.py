@@ -103,26 +103,48 @@ class Plan:
 class Group:
     """The problems of the steps whose FE-planes have dimension d, stacked with the
     step axis last: steps (L,) in order, B (3n, d, L), f0 (3n, L), E (d, n_f, L),
-    C_fe (m, d, L), h (m, L), cost (d, L) and tol (L,), the LP certificate's tolerance."""
+    F (n, 3, 3, L) the contact frames, FB (n, 3, d, L) the frames applied to B, h (m, L),
+    rhs (m, L) the rows' bounds plus the ellipsoid's reach, cost (d, L) and tol (L,), the
+    LP certificate's tolerance.
 
-    __slots__ = ("dimension", "steps", "B", "f0", "E", "C_fe", "h", "cost", "tol",
-                 "_C_fe_by_step")
+    The LP's matrix C_fe (m, d) is made only for the steps that are solved (`C_fe`):
+    certifying a basis needs its d rows (`basis_rows`) and every row's slack, which is
+    the rows applied to the forces in the contacts' frames (`slacks`), O(m) a step
+    rather than O(m d)."""
 
-    def __init__(self, dimension, steps, B, f0, E, C_fe, h, cost, tol):
+    __slots__ = ("dimension", "steps", "B", "f0", "E", "F", "FB", "h", "rhs", "cost",
+                 "tol", "layout")
+
+    def __init__(self, dimension, steps, B, f0, E, F, FB, h, rhs, cost, tol, layout):
         self.dimension, self.steps, self.B, self.f0, self.E = dimension, steps, B, f0, E
-        self.C_fe, self.h, self.cost, self.tol = C_fe, h, cost, tol
-        self._C_fe_by_step = None
+        self.F, self.FB, self.h, self.rhs = F, FB, h, rhs
+        self.cost, self.tol, self.layout = cost, tol, layout
 
-    def C_fe_by_step(self):
-        """C_fe with the step axis first, (L, m, d), made on first use (for large d,
-        where products per step go through matmul)."""
-        if self._C_fe_by_step is None:
-            self._C_fe_by_step = np.ascontiguousarray(np.moveaxis(self.C_fe, -1, 0))
-        return self._C_fe_by_step
+    def C_fe(self, k) -> np.ndarray:
+        """(m, d) the LP's rows at the group's step k."""
+        return self.layout.apply(self.FB[..., k])
 
-    def lift(self, centers) -> np.ndarray:
-        """The forces B c + f0 (3n, L) of centres (d, L)."""
-        return _bmm(self.B, centers[:, None, :])[:, 0] + self.f0
+    def basis_rows(self, rows, k0, k1) -> np.ndarray:
+        """(d, d, k1 - k0) the LP's rows `rows` at the group's steps k0..k1-1."""
+        rows = np.asarray(rows)
+        layout = self.layout
+        return np.einsum("rj,rjdl->rdl", layout.K[rows],
+                         self.FB[layout.contact[rows], :, :, k0:k1])
+
+    def slacks(self, centers, k0, k1) -> np.ndarray:
+        """(m, k1 - k0) C_fe c - h of centres (d, k1 - k0) at steps k0..k1-1: the rows
+        applied to the forces B c + f0 in the contacts' frames, minus `rhs`."""
+        n = self.F.shape[0]
+        forces = self.lift(centers, k0, k1).reshape(n, 3, -1)
+        F = self.F[..., k0:k1]
+        local = F[:, :, 0] * forces[:, None, 0] + F[:, :, 1] * forces[:, None, 1] \
+            + F[:, :, 2] * forces[:, None, 2]
+        return self.layout.apply(local) - self.rhs[:, k0:k1]
+
+    def lift(self, centers, k0=0, k1=None) -> np.ndarray:
+        """The forces B c + f0 (3n, L) of centres (d, L) at steps k0..k1-1 (all)."""
+        k1 = self.B.shape[2] if k1 is None else k1
+        return _bmm(self.B[:, :, k0:k1], centers[:, None, :])[:, 0] + self.f0[:, k0:k1]
 
 
 class ProblemRows:
@@ -195,8 +217,9 @@ class RobustProblems:
         self.num_steps, self.num_contacts = T, n
         planes, self.errors = fe_plane_groups(trajectory)
 
-        # Rows in the contacts' frame coordinates (layout.apply): C_fe = K (F B),
-        # d_fe = bounds - K (F f0), the reach = ||K (F B) E diag(r sigma)||.
+        # Rows in the contacts' frame coordinates (layout.apply): C_fe = K (F B) (made
+        # where needed, Group.C_fe), d_fe = bounds - K (F f0), the reach =
+        # ||K (F B) E diag(r sigma)||.
         frames = np.ascontiguousarray(np.moveaxis(contact_frames(self.normals), 0, -1))
         self.frames = frames                                # (n, 3, 3, T)
         self.where = np.full(T, -1)
@@ -215,13 +238,12 @@ class RobustProblems:
             NB = FB[:, 0]                                   # (n, d, L): n_i^T B_i
             E = np.ascontiguousarray(np.swapaxes(NB[fingers], 0, 1))
             FBE = _bmm(FB.reshape(3 * n, d, L), E * weights)  # (3n, n_f, L)
-            C_fe = layout.apply(FB)
             reach = layout.apply(FBE.reshape(n, 3, -1, L))
-            h = layout.bounds[:, None] - layout.apply(Ff0) \
-                + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
+            rhs = layout.bounds[:, None] + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
+            h = rhs - layout.apply(Ff0)
             cost = np.sum(NB, axis=0)                       # B^T (stacked normals)
-            self.groups.append(Group(d, steps, B, f0, E, C_fe, h, cost,
-                                     lp_tolerance(cost, h, tolerance)))
+            self.groups.append(Group(d, steps, B, f0, E, F, FB, h, rhs, cost,
+                                     lp_tolerance(cost, h, tolerance), layout))
             self.where[steps] = index
             self.position[steps] = np.arange(L)
 
@@ -233,7 +255,7 @@ class RobustProblems:
     def lp(self, step):
         """(cost, C_fe, h) of one step's LP (contiguous copies)."""
         group, k = self.groups[self.where[step]], self.position[step]
-        return (np.ascontiguousarray(group.cost[:, k]), np.ascontiguousarray(group.C_fe[:, :, k]),
+        return (np.ascontiguousarray(group.cost[:, k]), group.C_fe(k),
                 np.ascontiguousarray(group.h[:, k]))
 
     def default_start(self, step):
