@@ -177,6 +177,9 @@ def test_contact_shifts_of_several_sets_are_each_sets_shift():
         np.testing.assert_allclose((areas[in_k] * np.maximum(depths[in_k] + shifts[k], 0)).sum(),
                                    volumes[k], rtol=1e-12)
     assert np.isnan(shifts[2]) and np.isnan(shifts[3])
+    # the sets stay apart whatever the depths' offset: 3 m deeper, each shift 3 m less
+    np.testing.assert_allclose(contact_shifts(depths + 3.0, areas, volumes, group)[:2],
+                               shifts[:2] - 3.0, rtol=0, atol=1e-12)
 
 
 def test_presses_at_once_are_each_press_alone(samples):

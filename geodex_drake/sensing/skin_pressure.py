@@ -359,9 +359,14 @@ def contact_shifts(depths, areas, volumes, group) -> np.ndarray:
     finite = np.isfinite(depths) & (volumes > 0)[group]
     if not finite.any():
         return shifts
-    g = group[finite]
-    order = np.lexsort((-depths[finite], g))  # by set, then deepest first
-    g, d = g[order], depths[finite][order]
+    g, d = group[finite], depths[finite]
+    # By set, then deepest first: one sort of the keys set - (depth - least) / span, in
+    # [set - 1/2, set] (span is twice the depths' range and more), so that the sets stay
+    # apart; depths closer than about 1e-16 span tie.
+    least = float(d.min())
+    span = 2.0 * (float(d.max()) - least + 1.0)
+    order = np.argsort(g - (d - least) / span)
+    g, d = g[order], d[order]
     a = np.asarray(areas, dtype=float)[finite][order]
     last = np.empty(len(g), dtype=bool)      # the last (shallowest) sample of its set
     np.not_equal(g[1:], g[:-1], out=last[:-1])
