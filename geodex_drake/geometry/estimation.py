@@ -147,12 +147,18 @@ class LinearEstimator:
             G = B @ (np.eye(B.shape[1]) - E_T_pinv @ E_T) @ B.T
         else:
             w = extrinsic_weight if method == "extrinsic_qp" else 1.0
-            weights = np.repeat(np.where(contacts.is_finger, 1.0, w), 3)
-            BtW = B.T * weights                    # B^T W
-            H_inv_BtW = np.linalg.solve(BtW @ B, BtW)
+            if w == 1.0 or contacts.is_finger.all():
+                # W = I on the contacts there are: H = B^T B = I (B is orthonormal), so
+                # H^-1 B^T W = B^T (the projection), and B^T f0 = 0.
+                H_inv_BtW = B.T
+                b = f0.copy()
+            else:
+                weights = np.repeat(np.where(contacts.is_finger, 1.0, w), 3)
+                BtW = B.T * weights                    # B^T W
+                H_inv_BtW = np.linalg.solve(BtW @ B, BtW)
+                b = f0 - B @ (H_inv_BtW @ f0)
             K = B @ (H_inv_BtW @ N_f)
-            b = f0 - B @ (H_inv_BtW @ f0)
-            G = B @ H_inv_BtW @ _unmeasured(contacts)
+            G = B @ _times_unmeasured(H_inv_BtW, contacts)
         return cls(contacts=contacts, method=method, K=K, b=b, G=G)
 
     def estimate(self, measured, prior=None) -> np.ndarray:
@@ -413,14 +419,18 @@ _INFEASIBLE_RESIDUAL = 1e-13
 _KKT_TOLERANCE = 1e-9
 
 
-def _unmeasured(contacts: ContactSet) -> np.ndarray:
-    """Q (3n, 3n): the parts of a force pattern no reading measures, I - n_i n_i^T at
-    each finger (its tangential part) and I at each extrinsic contact."""
-    Q = np.eye(3 * contacts.num_contacts)
-    for i in contacts.finger_indices:
-        n_i = contacts.normals[i] / np.linalg.norm(contacts.normals[i])
-        Q[3 * i:3 * i + 3, 3 * i:3 * i + 3] -= np.outer(n_i, n_i)
-    return Q
+def _times_unmeasured(M, contacts: ContactSet) -> np.ndarray:
+    """M Q for M (r, 3n), without forming Q (3n, 3n): the parts of a force pattern no
+    reading measures, I - n_i n_i^T at each finger (its tangential part) and I at each
+    extrinsic contact. M Q = M less, in each finger's columns, (M_i n_i) n_i^T."""
+    fingers = contacts.finger_indices
+    normals = contacts.normals[fingers]
+    unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)       # (k, 3)
+    MQ = np.array(M, dtype=float)
+    blocks = MQ.reshape(len(MQ), -1, 3)                                     # (r, n, 3) view
+    along = np.einsum("rkj,kj->rk", blocks[:, fingers], unit)               # M_i n_i
+    blocks[:, fingers] -= along[:, :, None] * unit[None]
+    return MQ
 
 
 def estimate_forces(contacts: ContactSet, measured, method: str = "projection", *,
