@@ -12,9 +12,7 @@ FEPlane objects are not comparable. Compare forces, or constraint rows. There is
 one construction, `fe_plane_groups`, so every planner sees the same B:
 
 - a configuration of n >= 3 contacts that is certified full rank gets its plane in
-  closed form, with numpy arithmetic along the step axis (a batched LAPACK SVD
-  costs about 6 us a 6 x 9 matrix, most of it per-matrix overhead; see
-  `_closed_form`);
+  closed form, from one 3-column QR per step (batched; see `_closed_form`);
 - the others (two contacts, contacts on or near one line) get it from the SVD of
   A^T, which is rank-aware and reports the configurations that cannot balance the
   weight (`DegenerateContactsError`).
@@ -26,6 +24,7 @@ import dataclasses as dc
 import functools
 
 import numpy as np
+from scipy.linalg import lapack
 
 # Singular values below this fraction of the largest one count as zero.
 RANK_TOLERANCE = 1e-9
@@ -33,6 +32,7 @@ RANK_TOLERANCE = 1e-9
 # that a least-squares f0 balances the weight's force exactly and leaves any residual
 # in the torque that point contacts cannot carry. null(A^T) does not change.
 FORCE_ROW_WEIGHT = 1e4
+_GEQRF, _ORGQR = lapack.dgeqrf, lapack.dorgqr
 # A step is built in closed form only if it is full rank for the SVD with this
 # margin (the SVD's singular values are good to about 1e-16 of the largest).
 _CERTIFY_MARGIN = 10.0
@@ -99,8 +99,7 @@ def fe_plane_groups(contacts) -> tuple[dict, dict]:
     com, gravity = np.atleast_2d(contacts.com), np.atleast_2d(contacts.gravity)  # (T or 1, 3)
     groups, errors = {}, {}
     if n >= 3:
-        closed_form = _closed_form_one if T == 1 else _closed_form
-        B, f0, certified = closed_form(positions, com, gravity, contacts.mass)
+        B, f0, certified = _closed_form(positions, com, gravity, contacts.mass)
         rest = np.flatnonzero(~certified)
     else:
         B = f0 = None
@@ -187,9 +186,10 @@ def _closed_form(positions, com, gravity, mass):
       torque equation acts on the rest, g_1..g_{n-1}, through
       W^T = [skew(q_1) ... skew(q_{n-1})] with q_j = sum_i H[j, i] p'_i
       (W^T W = J, the contacts' second-moment tensor about pbar).
-    - One 3-column Householder QR of W (M x 3, M = 3(n-1)) gives both the orthonormal
-      complement of range(W), which is the basis B (lifted back through H), and
-      f0 = H^T [-m gravity / sqrt(n); Q_W R^-T (m c' x gravity)], the least-norm force.
+    - One 3-column Householder QR of W (M x 3, M = 3(n-1); LAPACK, batched over the
+      steps) gives both the orthonormal complement of range(W), which is the basis B
+      (lifted back through H), and f0 = H^T [-m gravity / sqrt(n); Q_W R^-T (m c' x
+      gravity)], the least-norm force.
 
     A step is certified when it is full rank for the SVD of `_svd_planes` with
     _CERTIFY_MARGIN to spare: with J = R^T R, lambda_min(J) >= det(J) / c2(J) (c2 the
@@ -201,29 +201,17 @@ def _closed_form(positions, com, gravity, mass):
     """
     L, n, _ = positions.shape
     H = _helmert(n)
-    P = np.ascontiguousarray(np.moveaxis(positions, 0, -1)).reshape(n, 3 * L)
-    q = (H[1:] @ P).reshape(n - 1, 3, L)                  # centred: H[1:] 1 = 0
+    q = H[1:] @ positions                                 # (L, n - 1, 3), centred
     M, d = 3 * (n - 1), 3 * n - 6
-    # W (M, 3, L): the blocks -skew(q_j), so that W^T g = sum_j q_j x g_j.
-    W = np.zeros((n - 1, 3, 3, L))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = q[:, 2], -q[:, 1], q[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = -q[:, 2], q[:, 1], -q[:, 0]
-    R = W.reshape(M, 3, L)
-    V = np.zeros((M, 3, L))
-    tau = np.empty((3, L))
-    for k in range(3):  # Householder QR of W, column by column
-        v = V[k:, k]
-        v[...] = R[k:, k]
-        norm = np.sqrt(np.sum(v * v, axis=0))
-        v[0] += np.copysign(norm, v[0])                   # v = x + sign(x_0) ||x|| e_1
-        vv = np.sum(v * v, axis=0)
-        tau[k] = 2.0 / np.where(vv > 0, vv, np.inf)
-        block = R[k:, k:]
-        block -= v[:, None, :] * (tau[k] * np.einsum("il,ijl->jl", v, block))
-    r0, r1, r2 = R[0, 0], R[1, 1], R[2, 2]
+    W = np.zeros((L, n - 1, 3, 3))                        # the blocks -skew(q_j)
+    W[:, :, 0, 1], W[:, :, 0, 2], W[:, :, 1, 2] = q[..., 2], -q[..., 1], q[..., 0]
+    W[:, :, 1, 0], W[:, :, 2, 0], W[:, :, 2, 1] = -q[..., 2], q[..., 1], -q[..., 0]
+    Q, R = _complete_qr(W.reshape(L, M, 3))               # (L, M, M), (L, 3, 3)
+    r0, r1, r2 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    a01, a02, a12 = R[:, 0, 1], R[:, 0, 2], R[:, 1, 2]
     det = (r0 * r1 * r2) ** 2
-    j00, j11, j22 = r0 * r0, R[0, 1] ** 2 + r1 * r1, R[0, 2] ** 2 + R[1, 2] ** 2 + r2 * r2
-    j01, j02, j12 = r0 * R[0, 1], r0 * R[0, 2], R[0, 1] * R[0, 2] + r1 * R[1, 2]
+    j00, j11, j22 = r0 * r0, a01 ** 2 + r1 * r1, a02 ** 2 + a12 ** 2 + r2 * r2
+    j01, j02, j12 = r0 * a01, r0 * a02, a01 * a02 + r1 * a12
     c2 = j00 * j11 - j01 * j01 + j00 * j22 - j02 * j02 + j11 * j22 - j12 * j12
     trace = j00 + j11 + j22                               # >= lambda_max(J)
     # The SVD sees diag(w I, I) A^T = [[I, 0], [skew(c') / w, I]] [[w 1^T x I], [S']]:
@@ -232,69 +220,40 @@ def _closed_form(positions, com, gravity, mass):
     w = FORCE_ROW_WEIGHT
     low = np.minimum(w * np.sqrt(n), np.sqrt(det / np.where(c2 > 0, c2, np.inf)))
     high = np.maximum(w * np.sqrt(n), np.sqrt(trace))
-    offset = P.reshape(n, 3, L).mean(axis=0) - com.T
-    spread = (1.0 + np.sqrt(np.sum(offset * offset, axis=0)) / w) ** 2
+    offset = positions.mean(axis=1) - com                 # (L, 3)
+    spread = (1.0 + np.sqrt(np.sum(offset * offset, axis=1)) / w) ** 2
     certified = (trace > 0) & (low >= _CERTIFY_MARGIN * RANK_TOLERANCE * high * spread)
 
-    force = mass * gravity.T                              # (3, L) or (3, 1)
-    torque = np.stack([offset[1] * force[2] - offset[2] * force[1],     # m c' x gravity
-                       offset[2] * force[0] - offset[0] * force[2],
-                       offset[0] * force[1] - offset[1] * force[0]])
+    force = mass * gravity                                # (L, 3) or (1, 3)
+    torque = np.stack([offset[:, 1] * force[:, 2] - offset[:, 2] * force[:, 1],  # m c' x g
+                       offset[:, 2] * force[:, 0] - offset[:, 0] * force[:, 2],
+                       offset[:, 0] * force[:, 1] - offset[:, 1] * force[:, 0]], axis=1)
     r0, r1, r2 = (np.where(certified, r, 1.0) for r in (r0, r1, r2))
-    X = np.zeros((M, d + 1, L))                           # [E_rest | (R^-T torque; 0)]
-    X[3:, :d] = np.eye(d)[:, :, None]
-    z0 = X[0, d] = torque[0] / r0
-    z1 = X[1, d] = (torque[1] - R[0, 1] * z0) / r1
-    X[2, d] = (torque[2] - R[0, 2] * z0 - R[1, 2] * z1) / r2
-    for k in (2, 1, 0):                                   # Q X = H_0 H_1 H_2 X
-        v = V[k:, k]
-        block = X[k:]
-        block -= v[:, None, :] * (tau[k] * np.einsum("il,ijl->jl", v, block))
+    z0 = torque[:, 0] / r0                                # R^-T torque
+    z1 = (torque[:, 1] - a01 * z0) / r1
+    z2 = (torque[:, 2] - a02 * z0 - a12 * z1) / r2
+    X = np.empty((L, M, d + 1))                           # Q [E_rest | (R^-T torque; 0)]
+    X[:, :, :d] = Q[:, :, 3:]
+    X[:, :, d] = Q[:, :, 0] * z0[:, None] + Q[:, :, 1] * z1[:, None] + Q[:, :, 2] * z2[:, None]
     # Lift through H: f_i = H[0, i] g_0 + sum_j H[j, i] g_j.
-    lifted = (H[1:].T @ X.reshape(n - 1, -1)).reshape(n, 3, d + 1, L)
-    B = np.ascontiguousarray(lifted[:, :, :d]).reshape(3 * n, d, L)
-    f0 = (lifted[:, :, d] - force[None] / n).reshape(3 * n, L)
+    lifted = (H[1:].T @ X.reshape(L, n - 1, 3 * (d + 1))).reshape(L, 3 * n, d + 1)
+    lifted = np.ascontiguousarray(np.moveaxis(lifted, 0, -1))  # (3n, d + 1, L)
+    B = np.ascontiguousarray(lifted[:, :d])
+    f0 = (lifted[:, d].reshape(n, 3, L) - force.T[None] / n).reshape(3 * n, L)
     return B, f0, certified
 
 
-def _closed_form_one(positions, com, gravity, mass):
-    """`_closed_form` for one configuration (L = 1), with the same arrays in and out:
-    the same Householder QR of W by one LAPACK call (dgeqrf builds the same reflectors,
-    v = x + sign(x_0) ||x|| e_1, so Q and R agree to rounding), in a few numpy calls
-    instead of a loop of them along the step axis."""
-    n = positions.shape[1]
-    H = _helmert(n)
-    p = positions[0]
-    q = H[1:] @ p                                         # (n - 1, 3), centred
-    M, d = 3 * (n - 1), 3 * n - 6
-    W = np.zeros((n - 1, 3, 3))                           # the blocks -skew(q_j)
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = q[:, 2], -q[:, 1], q[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = -q[:, 2], q[:, 1], -q[:, 0]
-    Q, R = np.linalg.qr(W.reshape(M, 3), mode="complete")
-    (r0, a01, a02), (_, r1, a12), (_, _, r2) = R[:3].tolist()
-    det = (r0 * r1 * r2) ** 2
-    j00, j11, j22 = r0 * r0, a01 ** 2 + r1 * r1, a02 ** 2 + a12 ** 2 + r2 * r2
-    j01, j02, j12 = r0 * a01, r0 * a02, a01 * a02 + r1 * a12
-    c2 = j00 * j11 - j01 * j01 + j00 * j22 - j02 * j02 + j11 * j22 - j12 * j12
-    trace = j00 + j11 + j22
-    w = FORCE_ROW_WEIGHT
-    low = min(w * np.sqrt(n), np.sqrt(det / c2) if c2 > 0 else 0.0)
-    high = max(w * np.sqrt(n), np.sqrt(trace))
-    offset = p.mean(axis=0) - com[0]
-    spread = (1.0 + float(np.sqrt(offset @ offset)) / w) ** 2
-    certified = trace > 0 and low >= _CERTIFY_MARGIN * RANK_TOLERANCE * high * spread
-    force = mass * gravity[0]
-    tx, ty, tz = np.cross(offset, force).tolist() if certified else (0.0, 0.0, 0.0)
-    if certified:
-        z0 = tx / r0
-        z1 = (ty - a01 * z0) / r1
-        z2 = (tz - a02 * z0 - a12 * z1) / r2
-    else:
-        z0 = z1 = z2 = 0.0
-    X = np.empty((M, d + 1))
-    X[:, :d] = Q[:, 3:]
-    X[:, d] = Q[:, :3] @ np.array([z0, z1, z2])
-    lifted = (H[1:].T @ X.reshape(n - 1, -1)).reshape(n, 3, d + 1)
-    B = lifted[:, :, :d].reshape(3 * n, d, 1)
-    f0 = (lifted[:, :, d] - force / n).reshape(3 * n, 1)
-    return B, f0, np.array([certified])
+def _complete_qr(A):
+    """(Q (L, M, M), R (L, 3, 3)) of stacked M x 3 matrices A (L, M, 3): LAPACK's
+    Householder QR (dgeqrf), directly for one matrix, where numpy's wrapper costs
+    several times the factorisation, and through numpy's batched one otherwise."""
+    if len(A) == 1:
+        factors, tau, _, _ = _GEQRF(A[0])
+        Q = np.zeros((A.shape[1], A.shape[1]))
+        Q[:, :3] = factors
+        Q, _, info = _ORGQR(Q, tau)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"LAPACK dorgqr failed (info {info})")
+        return Q[None], np.triu(factors[:3])[None]
+    Q, R = np.linalg.qr(A, mode="complete")
+    return Q, R[:, :3]

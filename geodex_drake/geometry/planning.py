@@ -53,9 +53,11 @@ from geodex_drake.geometry.problems import (OBJECTIVES, Plan, PlanningError, Pro
 from geodex_drake.geometry.uncertainty import ContactUncertainty
 
 # After a carried-over basis fails, the next batched check covers 4 times the run it
-# just accepted, and at least _MIN_WINDOW steps (fewer for large FE-planes, whose
-# batched d x d solves cost more than one step's check); a run that passes doubles it.
+# just accepted, and at least _MIN_WINDOW steps (for large FE-planes, whose batched
+# d x d inverses cost more, about that run, at least _LARGE_WINDOW: `_window`); a run
+# that passes doubles it.
 _MIN_WINDOW = 256
+_LARGE_WINDOW = 16
 # A plan is in equilibrium when the net force (and the net torque beyond the
 # contacts' torque_tolerance) is at most this fraction of the weight (at least 1 N),
 # plus the rounding of summing its forces.
@@ -377,7 +379,8 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
     # After a solve changed the basis, the next step is solved alone too (a warm
     # start that holds costs one d x d check there); once a step keeps its basis, the
     # following ones are checked in batches.
-    t, basis, window, probe = 0, warm_start, T, True
+    t, basis, window, probe = 0, warm_start, _window(max(g.dimension for g in groups)
+                                                     if groups else 0, T), True
     while t < T:
         g = where[t]
         if g < 0:
@@ -394,7 +397,7 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
                 continue
             t += accepted
             k += accepted
-            window = max(_MIN_WINDOW if group.dimension <= 8 else 16, 4 * accepted)
+            window = _window(group.dimension, accepted)
         cost, C_fe, h = problems.lp(t)
         warm = basis is not None and len(basis) == group.dimension
         try:
@@ -432,6 +435,17 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
     if errors == "raise" and found:
         raise found[min(found)]
     return TrajectoryPlan(problems, ok, forces, margins, centers, bases, found)
+
+
+def _window(dimension, accepted) -> int:
+    """The steps the next batched check covers, after a run of `accepted` steps kept
+    their basis: for small LPs 4 times that run (at least _MIN_WINDOW), since a check
+    costs little a step; for large ones (d > 8, where each step's check is a d x d
+    inverse) about that run (at least _LARGE_WINDOW), which is about how long the next
+    one lasts, so that few inverses are made for steps beyond it."""
+    if dimension <= 8:
+        return max(_MIN_WINDOW, 4 * accepted)
+    return max(_LARGE_WINDOW, accepted)
 
 
 def _check_run(group, k0, k1, basis, centers, slacks) -> int:
