@@ -27,6 +27,7 @@ import functools
 import numpy as np
 
 from geodex_drake.geometry.checks import MAX_EDGES, MAX_FORCE_N, integer, real
+from geodex_drake.geometry.contacts import LEVI_CIVITA
 from geodex_drake.geometry.uncertainty import tightened
 
 FAMILIES = ("friction", "min_force", "max_force")
@@ -151,12 +152,11 @@ def check_planner_arguments(min_force, edges, max_force) -> tuple:
 
 def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents (t1, t2) per normal (..., 3), with (t1, t2, n) right-handed."""
-    n = np.asarray(normals)
-    # Cross with the coordinate axis least aligned with n.
-    helper = (np.abs(n).argmin(axis=-1)[..., None] == np.arange(3)).astype(float)
-    t1 = _cross(helper, n)
-    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
-    return t1, _cross(n, t1)
+    n = np.asarray(normals, dtype=float)
+    # t1: the cross product with the coordinate axis least aligned with n, e_k x n.
+    t1 = np.einsum("...ij,...j->...i", _AXIS_CROSS[np.abs(n).argmin(axis=-1)], n)
+    t1 /= np.sqrt(np.einsum("...i,...i->...", t1, t1))[..., None]
+    return t1, np.einsum("ijk,...j,...k->...i", LEVI_CIVITA, n, t1)
 
 
 def contact_frames(normals: np.ndarray) -> np.ndarray:
@@ -165,11 +165,9 @@ def contact_frames(normals: np.ndarray) -> np.ndarray:
     return np.stack([np.asarray(normals), t1, t2], axis=-2)
 
 
-def _cross(a, b):
-    """a x b over the last axis (np.cross is slow on small arrays)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+# _AXIS_CROSS[k] @ v = e_k x v.
+_AXIS_CROSS = np.ascontiguousarray(LEVI_CIVITA.transpose(1, 0, 2))
+_AXIS_CROSS.setflags(write=False)
 
 
 @dc.dataclass(frozen=True, eq=False)

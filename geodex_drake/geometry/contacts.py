@@ -146,14 +146,12 @@ class _Contacts:
     def net_wrench(self, forces) -> np.ndarray:
         """A^T f + g (6,), or (T, 6): the net force and the net torque about the COM
         on the object of contact forces (n, 3) or (T, n, 3) and gravity [N, N*m]."""
-        forces = np.asarray(forces, dtype=float)
+        f = np.asarray(forces, dtype=float)
         a = self.positions - np.asarray(self.com)[..., None, :]
-        f = forces
-        torque = np.stack([a[..., 1] * f[..., 2] - a[..., 2] * f[..., 1],
-                           a[..., 2] * f[..., 0] - a[..., 0] * f[..., 2],
-                           a[..., 0] * f[..., 1] - a[..., 1] * f[..., 0]], axis=-1)
-        force = f.sum(axis=-2) + self.mass * self.gravity
-        return np.concatenate([force, torque.sum(axis=-2)], axis=-1)
+        wrench = np.empty(np.broadcast_shapes(a.shape, f.shape)[:-2] + (6,))
+        np.add(f.sum(axis=-2), self.mass * self.gravity, out=wrench[..., :3])
+        np.einsum("ijk,...nj,...nk->...i", LEVI_CIVITA, a, f, out=wrench[..., 3:])  # a x f
+        return wrench
 
     def measurement_matrix(self) -> np.ndarray:
         """N (3n x n, or T x 3n x n): column j is Extend(n_j), the unit normal of
@@ -262,6 +260,13 @@ def same_contacts(a: _Contacts, b: _Contacts) -> bool:
 
 def _at(vector, k):
     return vector if vector.ndim == 1 else vector[k]
+
+
+# LEVI_CIVITA[i, j, k] = eps_ijk: (a x b)_i = sum_jk eps_ijk a_j b_k.
+LEVI_CIVITA = np.zeros((3, 3, 3))
+LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
+LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
+LEVI_CIVITA.setflags(write=False)
 
 
 def skew(v) -> np.ndarray:

@@ -229,16 +229,11 @@ class RobustProblems:
         for index, (d, (steps, B, f0)) in enumerate(planes.items()):
             L = len(steps)
             F = frames if L == T else frames[..., steps]     # (n, 3, 3, L)
-            B4 = B.reshape(n, 3, d, L)
-            FB = (F[:, :, 0, None] * B4[:, None, 0] + F[:, :, 1, None] * B4[:, None, 1]
-                  + F[:, :, 2, None] * B4[:, None, 2])     # (n, 3, d, L): F_i B_i
-            f04 = f0.reshape(n, 3, L)
-            Ff0 = (F[:, :, 0] * f04[:, None, 0] + F[:, :, 1] * f04[:, None, 1]
-                   + F[:, :, 2] * f04[:, None, 2])         # (n, 3, L)
+            FB = np.einsum("nijl,njdl->nidl", F, B.reshape(n, 3, d, L))  # F_i B_i
+            Ff0 = np.einsum("nijl,njl->nil", F, f0.reshape(n, 3, L))     # (n, 3, L)
             NB = FB[:, 0]                                   # (n, d, L): n_i^T B_i
             E = np.ascontiguousarray(np.swapaxes(NB[fingers], 0, 1))
-            FBE = _bmm(FB.reshape(3 * n, d, L), E * weights)  # (3n, n_f, L)
-            reach = layout.apply(FBE.reshape(n, 3, -1, L))
+            reach = layout.apply(np.einsum("nidl,dfl->nifl", FB, E * weights))
             rhs = layout.bounds[:, None] + np.sqrt(np.einsum("mfl,mfl->ml", reach, reach))
             h = rhs - layout.apply(Ff0)
             cost = np.sum(NB, axis=0)                       # B^T (stacked normals)
