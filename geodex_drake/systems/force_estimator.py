@@ -206,10 +206,10 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
         raw = scatter_forces(readings[touching, None] * normals[touching], touching,
                              self._num_extrinsic, n)
         raw_observable = np.zeros((3 * n, 3 * n))
-        for finger in touching:  # the map m -> m_i n_i: its range is each normal
-            n_i = normals[finger] / np.linalg.norm(normals[finger])
-            raw_observable[3 * finger:3 * finger + 3, 3 * finger:3 * finger + 3] = np.outer(
-                n_i, n_i)
+        # The map m -> m_i n_i: its range is each normal, n_i n_i^T in finger i's block.
+        unit = normals[touching] / np.linalg.norm(normals[touching], axis=1, keepdims=True)
+        raw_observable.reshape(n, 3, n, 3)[touching, :, touching, :] = (
+            unit[:, :, None] * unit[:, None, :])
         if len(touching) < 2:
             return raw, Status.TOO_FEW_CONTACTS, raw_observable
         saturated = self._saturated_fingers(context, touching)[touching] > 0.5
