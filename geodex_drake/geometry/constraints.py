@@ -93,14 +93,21 @@ class RowLayout:
         rows then the normal-force rows, which read X[c, 0] or -X[c, 0]) rather than a
         dense (m x 3n) product, so it costs O(m) per column."""
         n, k = X.shape[0], self.edges
+        friction_K, normal_sign, normal_contact = self._pattern
         columns = X.reshape(n, 3, -1)
         out = np.empty((self.num_rows, columns.shape[2]))
-        np.matmul(self.K[:n * k].reshape(n, k, 3), columns,
-                  out=out[:n * k].reshape(n, k, -1))
-        normal = self.family != FRICTION
-        np.multiply(self.K[normal, 0, None], columns[self.contact[normal], 0],
-                    out=out[n * k:])
+        np.matmul(friction_K, columns, out=out[:n * k].reshape(n, k, -1))
+        np.multiply(normal_sign, columns[normal_contact, 0], out=out[n * k:])
         return out.reshape((self.num_rows,) + X.shape[2:])
+
+    @functools.cached_property
+    def _pattern(self):
+        """apply's pieces: the friction rows by contact (n, edges, 3), and the normal-force
+        rows' signs (m_n, 1) and contacts (m_n,)."""
+        k = self.edges
+        n = int(np.count_nonzero(self.family == FRICTION)) // k
+        return (self.K[:n * k].reshape(n, k, 3), self.K[n * k:, :1].copy(),
+                self.contact[n * k:].copy())
 
     def directions(self, frames) -> np.ndarray:
         """u_r = K[r] F_c for frames (..., n, 3, 3): (..., m, 3)."""

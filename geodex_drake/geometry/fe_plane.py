@@ -26,6 +26,8 @@ import functools
 import numpy as np
 from scipy.linalg import lapack
 
+from geodex_drake.geometry.contacts import LEVI_CIVITA
+
 # Singular values below this fraction of the largest one count as zero.
 RANK_TOLERANCE = 1e-9
 # The SVD weighs the force rows of A^T this much more than the torque rows [1/m], so
@@ -203,12 +205,36 @@ def _closed_form(positions, com, gravity, mass):
     H = _helmert(n)
     q = H[1:] @ positions                                 # (L, n - 1, 3), centred
     M, d = 3 * (n - 1), 3 * n - 6
-    W = np.zeros((L, n - 1, 3, 3))                        # the blocks -skew(q_j)
-    W[:, :, 0, 1], W[:, :, 0, 2], W[:, :, 1, 2] = q[..., 2], -q[..., 1], q[..., 0]
-    W[:, :, 1, 0], W[:, :, 2, 0], W[:, :, 2, 1] = -q[..., 2], q[..., 1], -q[..., 0]
+    W = np.einsum("ljb,acb->ljac", q, LEVI_CIVITA)         # the blocks -skew(q_j)
     Q, R = _complete_qr(W.reshape(L, M, 3))               # (L, M, M), (L, 3, 3)
-    r0, r1, r2 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    a01, a02, a12 = R[:, 0, 1], R[:, 0, 2], R[:, 1, 2]
+    offset = positions.sum(axis=1) / n - com              # (L, 3)
+    force = mass * gravity                                # (L, 3) or (1, 3)
+    if L == 1:  # the per-step arithmetic on Python floats
+        certified, z = _certified_torque_solve(R[0].tolist(), n, offset[0].tolist(),
+                                               force[0].tolist())
+        certified, z = np.array([certified]), np.array([z])
+    else:
+        certified, z = _certified_torque_solve(R.transpose(1, 2, 0), n, offset.T,
+                                               np.broadcast_to(force, offset.shape).T)
+        z = z.T
+    X = np.empty((L, M, d + 1))                           # Q [E_rest | (R^-T torque; 0)]
+    X[:, :, :d] = Q[:, :, 3:]
+    X[:, :, d] = np.einsum("lmk,lk->lm", Q[:, :, :3], z)
+    # Lift through H: f_i = H[0, i] g_0 + sum_j H[j, i] g_j.
+    lifted = (H[1:].T @ X.reshape(L, n - 1, 3 * (d + 1))).reshape(L, 3 * n, d + 1)
+    lifted = np.ascontiguousarray(lifted.transpose(1, 2, 0))  # (3n, d + 1, L)
+    B = np.ascontiguousarray(lifted[:, :d])
+    f0 = (lifted[:, d].reshape(n, 3, L) - force.T[None] / n).reshape(3 * n, L)
+    return B, f0, certified
+
+
+def _certified_torque_solve(R, n, offset, force):
+    """(certified, z) of `_closed_form` from W's R factor (3 x 3, with the step axis
+    last or Python floats), the centroid's offset from the COM and the weight's force:
+    whether the step is certified full rank (the bound in `_closed_form`'s docstring)
+    and z = R^-T (m c' x gravity) (zero where not certified), as a (3, ...) array or a
+    list of floats."""
+    (r0, a01, a02), (_, r1, a12), (_, _, r2) = R
     det = (r0 * r1 * r2) ** 2
     j00, j11, j22 = r0 * r0, a01 ** 2 + r1 * r1, a02 ** 2 + a12 ** 2 + r2 * r2
     j01, j02, j12 = r0 * a01, r0 * a02, a01 * a02 + r1 * a12
@@ -217,34 +243,29 @@ def _closed_form(positions, com, gravity, mass):
     # The SVD sees diag(w I, I) A^T = [[I, 0], [skew(c') / w, I]] [[w 1^T x I], [S']]:
     # the right factor's row blocks are orthogonal, with singular values w sqrt(n)
     # and sqrt(eig J); the left one's condition number is at most (1 + |c'| / w)^2.
+    # (c2 = 0 only where det = 0: the ratio is then 0.)
     w = FORCE_ROW_WEIGHT
-    low = np.minimum(w * np.sqrt(n), np.sqrt(det / np.where(c2 > 0, c2, np.inf)))
-    high = np.maximum(w * np.sqrt(n), np.sqrt(trace))
-    offset = positions.mean(axis=1) - com                 # (L, 3)
-    spread = (1.0 + np.sqrt(np.sum(offset * offset, axis=1)) / w) ** 2
+    low = np.minimum(w * n ** 0.5, (det / (c2 + (c2 == 0))) ** 0.5)
+    high = np.maximum(w * n ** 0.5, trace ** 0.5)
+    (ox, oy, oz), (fx, fy, fz) = offset, force
+    spread = (1.0 + (ox * ox + oy * oy + oz * oz) ** 0.5 / w) ** 2
     certified = (trace > 0) & (low >= _CERTIFY_MARGIN * RANK_TOLERANCE * high * spread)
-
-    force = mass * gravity                                # (L, 3) or (1, 3)
-    torque = np.stack([offset[:, 1] * force[:, 2] - offset[:, 2] * force[:, 1],  # m c' x g
-                       offset[:, 2] * force[:, 0] - offset[:, 0] * force[:, 2],
-                       offset[:, 0] * force[:, 1] - offset[:, 1] * force[:, 0]], axis=1)
-    r0, r1, r2 = (np.where(certified, r, 1.0) for r in (r0, r1, r2))
-    z0 = torque[:, 0] / r0                                # R^-T torque
-    z1 = (torque[:, 1] - a01 * z0) / r1
-    z2 = (torque[:, 2] - a02 * z0 - a12 * z1) / r2
-    X = np.empty((L, M, d + 1))                           # Q [E_rest | (R^-T torque; 0)]
-    X[:, :, :d] = Q[:, :, 3:]
-    X[:, :, d] = Q[:, :, 0] * z0[:, None] + Q[:, :, 1] * z1[:, None] + Q[:, :, 2] * z2[:, None]
-    # Lift through H: f_i = H[0, i] g_0 + sum_j H[j, i] g_j.
-    lifted = (H[1:].T @ X.reshape(L, n - 1, 3 * (d + 1))).reshape(L, 3 * n, d + 1)
-    lifted = np.ascontiguousarray(np.moveaxis(lifted, 0, -1))  # (3n, d + 1, L)
-    B = np.ascontiguousarray(lifted[:, :d])
-    f0 = (lifted[:, d].reshape(n, 3, L) - force.T[None] / n).reshape(3 * n, L)
-    return B, f0, certified
+    t0, t1, t2 = oy * fz - oz * fy, oz * fx - ox * fz, ox * fy - oy * fx  # m c' x gravity
+    if isinstance(certified, np.ndarray):
+        r0, r1, r2 = (np.where(certified, r, 1.0) for r in (r0, r1, r2))
+    elif not certified:
+        return False, [0.0, 0.0, 0.0]
+    z0 = t0 / r0                                          # R^-T torque
+    z1 = (t1 - a01 * z0) / r1
+    z2 = (t2 - a02 * z0 - a12 * z1) / r2
+    if isinstance(certified, np.ndarray):
+        return certified, np.stack([z0, z1, z2])
+    return bool(certified), [z0, z1, z2]
 
 
 def _complete_qr(A):
-    """(Q (L, M, M), R (L, 3, 3)) of stacked M x 3 matrices A (L, M, 3): LAPACK's
+    """(Q (L, M, M), R (L, 3, 3), only its upper triangle meaningful) of stacked M x 3
+    matrices A (L, M, 3): LAPACK's
     Householder QR (dgeqrf), directly for one matrix, where numpy's wrapper costs
     several times the factorisation, and through numpy's batched one otherwise."""
     if len(A) == 1:
@@ -254,6 +275,6 @@ def _complete_qr(A):
         Q, _, info = _ORGQR(Q, tau)
         if info != 0:
             raise np.linalg.LinAlgError(f"LAPACK dorgqr failed (info {info})")
-        return Q[None], np.triu(factors[:3])[None]
+        return Q[None], factors[None, :3]  # (below the diagonal: the reflectors)
     Q, R = np.linalg.qr(A, mode="complete")
     return Q, R[:, :3]

@@ -195,8 +195,16 @@ class Planner:
         for the same kind of contacts)."""
         if not isinstance(contacts, ContactSet):
             raise ValueError(f"contacts must be a ContactSet, got {contacts!r}")
-        return _plan_run(self.problems(contacts), self.objective, "raise",
-                         warm_start=warm_start)[0]
+        rows = self.rows(contacts)
+        try:
+            problem = rows.problem(contacts)
+            plan = problem.solve(self.objective, warm_start=warm_start,
+                                 fallback_basis=lambda: rows.default_start(problem.C_fe))
+            if not _in_equilibrium(contacts, plan.forces[None])[0]:
+                raise _equilibrium_error(contacts, plan.forces)
+        except (PlanningError, ValueError) as error:  # DegenerateContactsError is one
+            raise _at_step(error, 0) from None
+        return plan
 
     def plan_trajectory(self, steps, *, errors: str = "raise") -> list:
         """Plans for a sequence of contact configurations (as `plan_trajectory`)."""

@@ -181,6 +181,45 @@ class ProblemRows:
         self.default_rows = tuple(minimum.tolist()) \
             if len(minimum) == contacts.num_contacts else None
 
+    def default_start(self, C_fe):
+        """The LP's start without a warm start, for the LP matrix C_fe (m, d) of one
+        step, when every contact has a minimum-force row (every contact is a finger, or
+        the extrinsic ones have a minimum force): those rows, completed to d independent
+        rows by the first friction rows that add to their span. The cost, the total
+        normal force, is the sum of the minimum-force rows, so this basis is dual
+        feasible (duals 1 and 0) and the simplex starts there, whatever the FE-plane's
+        coordinates. Else None (HiGHS solves it)."""
+        rows, d = self.default_rows, C_fe.shape[1]
+        if rows is None or len(rows) > d:
+            return None
+        if len(rows) == d:
+            return rows
+        rows = complete_basis(C_fe, rows, np.flatnonzero(self.layout.family != MIN_FORCE))
+        return None if rows is None else tuple(rows)
+
+    def problem(self, contacts, *, tolerance: float = 1e-9) -> "RobustProblem":
+        """The robust LP of one ContactSet of this kind: RobustProblems' arithmetic for
+        one step, in few numpy calls (`Planner.plan`'s path). Raises
+        DegenerateContactsError if the contacts cannot balance the weight."""
+        plane = FEPlane.from_contacts(contacts)
+        layout, n, d = self.layout, contacts.num_contacts, plane.dimension
+        frames = contact_frames(contacts.normals)           # (n, 3, 3)
+        FB = frames @ plane.B.reshape(n, 3, d)              # F_i B_i
+        NB = FB[:, 0]                                       # (n, d): n_i^T B_i
+        E = NB[self.fingers].T                              # (d, n_f)
+        reach = layout.apply(FB @ (E * self.weights))       # (m, n_f)
+        h = layout.bounds + np.sqrt(np.einsum("mf,mf->m", reach, reach)) \
+            - layout.apply(frames @ plane.f0.reshape(n, 3, 1))[:, 0]
+        cost = NB.sum(axis=0)
+        constraints = ConstraintSet(layout.directions(frames), layout.contact, layout.bounds,
+                                    layout.family, n)
+        return RobustProblem(plane=plane, constraints=constraints,
+                             ellipsoid=TrustEllipsoid(E=E, sigma=self.sigma, scale=self.scale),
+                             C_fe=layout.apply(FB), h=h, row_norms=self.row_norms,
+                             normals=contacts.normals, cost=cost,
+                             tol=float(lp_tolerance(cost, h, tolerance)),
+                             normal_bounds=self.normal_bounds)
+
 
 class RobustProblems:
     """The robust LPs of every step of a ContactTrajectory (or of one ContactSet, a
@@ -254,22 +293,11 @@ class RobustProblems:
                 np.ascontiguousarray(group.h[:, k]))
 
     def default_start(self, step):
-        """The LP's start without a warm start, when every contact has a minimum-force
-        row (every contact is a finger, or the extrinsic ones have a minimum force):
-        those rows, completed to d independent rows by the first friction rows that add
-        to their span. The cost, the total normal force, is the sum of the
-        minimum-force rows, so this basis is dual feasible (duals 1 and 0) and the
-        simplex starts there, whatever the FE-plane's coordinates. Else None (HiGHS
-        solves it)."""
+        """Step `step`'s cold start (`ProblemRows.default_start`), or None."""
         rows = self.rows.default_rows
-        d = self.groups[self.where[step]].dimension
-        if rows is None or len(rows) > d:
-            return None
-        if len(rows) == d:
-            return rows
-        _, C_fe, _ = self.lp(step)
-        rows = complete_basis(C_fe, rows, np.flatnonzero(self.layout.family != MIN_FORCE))
-        return None if rows is None else tuple(rows)
+        if rows is not None and len(rows) == self.groups[self.where[step]].dimension:
+            return rows  # (no LP matrix needed)
+        return self.rows.default_start(self.lp(step)[1])
 
     def plane(self, step) -> FEPlane:
         group, k = self.groups[self.where[step]], self.position[step]
