@@ -539,8 +539,8 @@ def sensed_normal_projector(observable, normals, touching=None, *, tolerance=1e-
     lengths = np.linalg.norm(n, axis=1, keepdims=True)
     unit = np.divide(n, lengths, out=np.zeros_like(n), where=lengths > 0) * keep[:, None]
     P_N = np.zeros_like(P)
-    for i, u in enumerate(unit):
-        P_N[3 * i:3 * i + 3, 3 * i:3 * i + 3] = np.outer(u, u)
+    fingers = np.arange(len(n))
+    P_N.reshape(len(n), 3, len(n), 3)[fingers, :, fingers, :] = unit[:, :, None] * unit[:, None, :]
     U, s, _ = np.linalg.svd(P_N @ P)
     basis = U[:, s > tolerance * max(1.0, s[0] if len(s) else 0.0)]
     return basis @ basis.T
