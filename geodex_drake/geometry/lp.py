@@ -36,10 +36,12 @@ OPTIMAL, INFEASIBLE, UNBOUNDED = "optimal", "infeasible", "unbounded"
 
 # Reduced costs within this (relative) of the steepest count as equal in Dantzig's rule.
 _TIE = 1e-9
-# Above this many variables the simplex updates its basis inverse at each pivot (O(d^2))
-# and rebuilds it every _REFACTOR pivots; below, a fresh inverse costs as little.
-_UPDATE_DIMENSION = 12
+# The simplex rebuilds its tableau from a fresh basis inverse every this many pivots.
 _REFACTOR = 16
+# After this many degenerate pivots in a row per variable, the simplex switches to
+# Bland's rule (which cannot cycle, but from a degenerate start takes 3-10 times the
+# pivots at d = 30-42 when it starts after d of them).
+_BLAND_AFTER = 10
 # The tolerance (relative to the problem's scale) that HiGHS's answers are certified
 # to: its own primal and dual feasibility tolerances are 1e-7.
 _HIGHS_TOLERANCE = 1e-7
@@ -100,10 +102,9 @@ def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
 
 def cold_pivot_limit(dimension: int) -> int:
     """The most pivots the simplex makes from a cold start in `dimension` variables
-    before HiGHS decides: a few per variable (from the minimum-force rows the benchmark's
-    grasps take 6-19 pivots up to 6 contacts, d <= 12, but 612 at d = 30 and 1587 at
-    d = 42, where one HiGHS call costs a few ms; docs/notes/planner_speed.md)."""
-    return 2 * dimension + 20
+    before HiGHS decides: a few per variable (from the minimum-force rows the scaling
+    benchmark's grasps take 12-136 pivots at d = 12-42; docs/notes/planner_speed.md)."""
+    return 4 * dimension + 20
 
 
 def _dual_simplex(w, G, h, start, tol, max_pivots=None) -> LPResult | None:
@@ -184,50 +185,59 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
     primal slacks G x - h. A negative slack enters; the ratio test on y_B picks the row
     that leaves.
 
-    For d > _UPDATE_DIMENSION, G_B^-1 is updated at each pivot (a row of G_B replaced:
-    O(d^2)) and rebuilt every _REFACTOR pivots; the final basis is certified by its
-    caller with a fresh inverse.
-    Dantzig's rule (the lowest index among reduced costs equal to rounding, so that
-    two computations of the same problem in rotated coordinates pivot alike),
-    switching to Bland's rule after degenerate pivots, prevents cycling.
+    It keeps the tableau T = G G_B^-1 (each row in terms of the basis rows) and the
+    slacks, updated at each pivot (O(m d)) and rebuilt every _REFACTOR pivots; the
+    final basis is certified by its caller with a fresh inverse. The entering row is
+    the one most violated per unit length of its tableau row (dual steepest edge:
+    from the minimum-force rows it takes 99 pivots at d = 42 where the most negative
+    slack takes 1588, docs/notes/planner_speed.md), the first of those equal to
+    rounding (so that two computations of the same problem in rotated coordinates,
+    whose tableaus are the same, pivot alike); Bland's rule after _BLAND_AFTER * d
+    degenerate pivots in a row prevents cycling.
     Returns (status, basis, pivots); status None if it did not finish.
     """
     m, d = G.shape
     basis = list(basis)
     max_pivots = max_pivots or 50 * (m + d)
     degenerate_run = 0
-    update = d > _UPDATE_DIMENSION
-    G_B_inv = _inv(G[basis])
     for pivot in range(max_pivots):
-        if pivot and not (update and pivot % _REFACTOR):
+        if pivot % _REFACTOR == 0:
             G_B_inv = _inv(G[basis])
-        reduced = G @ (G_B_inv @ h[basis]) - h
-        lowest = int(reduced.argmin())
-        if not reduced[lowest] < -tol:  # basis rows' slacks are 0 to rounding
+            T = G @ G_B_inv
+            slack = T @ h[basis] - h
+            y = (w @ G_B_inv).tolist()
+        lowest = int(slack.argmin())
+        if not slack[lowest] < -tol:  # basis rows' slacks are 0 to rounding
             return OPTIMAL, basis, pivot
-        if degenerate_run > d:  # Bland's rule: lowest index enters
-            entering = int((reduced < -tol).argmax())
-        else:  # Dantzig's rule: steepest reduced cost, the first of those equal to
-            # within _TIE (so that rounding does not decide between equal columns)
-            near = reduced <= reduced[lowest] + _TIE * max(1.0, -float(reduced[lowest]))
-            entering = int(near.argmax())
+        if degenerate_run > _BLAND_AFTER * d:  # Bland's rule: lowest index enters
+            entering = int((slack < -tol).argmax())
+        else:
+            score = slack / np.sqrt(np.einsum("ij,ij->i", T, T))
+            best = float(score.min())
+            entering = int((score <= best + _TIE * max(1.0, -best)).argmax())
         # The ratio test, on Python floats (d is small).
-        row = G[entering] @ G_B_inv
+        row = T[entering].copy()
         direction = row.tolist()
         threshold = 1e-12 * max(1.0, max(abs(v) for v in direction))
-        ratios = [max(y, 0.0) / v if v > threshold else np.inf
-                  for y, v in zip((w @ G_B_inv).tolist(), direction)]
+        ratios = [max(yi, 0.0) / v if v > threshold else np.inf for yi, v in zip(y, direction)]
         step = min(ratios)
         if step == np.inf:
             return UNBOUNDED, basis, pivot
         ties = [i for i, ratio in enumerate(ratios) if ratio <= step + 1e-12]
         leaving = min(ties, key=basis.__getitem__)  # Bland's tie-break
         degenerate_run = degenerate_run + 1 if step <= tol else 0
+        # Row l of G_B becomes G[entering] (r = its tableau row): the vertex moves along
+        # the edge that frees row l until row e is tight, and
+        # G_B'^-1 = G_B^-1 - G_B^-1[:, l] (r - e_l) / r_l.
         basis[leaving] = entering
-        if update:  # row l of G_B becomes G[entering]: with r = G[entering] G_B^-1,
-            # G_B'^-1 = G_B^-1 - G_B^-1[:, l] (r - e_l) / r_l
-            row[leaving] -= 1.0
-            G_B_inv = G_B_inv - np.multiply.outer(G_B_inv[:, leaving] / direction[leaving], row)
+        r_l = direction[leaving]
+        column = T[:, leaving] / r_l
+        slack -= slack[entering] * column
+        row[leaving] -= 1.0
+        T -= np.multiply.outer(column, row)
+        ratio = y[leaving] / r_l
+        y = [yi - ratio * v for yi, v in zip(y, direction)]
+        y[leaving] = ratio
     return None, basis, max_pivots
 
 
