@@ -829,6 +829,32 @@ def test_same_seed_same_readings_different_seed_different_readings():
     assert not np.array_equal(pa.threshold, pc.threshold)
 
 
+def test_one_sensor_maps_each_contexts_own_draws():
+    """The parameters are a memo of the last draws mapped: two contexts of one sensor, with
+    other seeds, read alternately, each get the mapping of their own latched draws."""
+    builder, plant, slide, hand, depth = _hand_on_a_slide(depth=0.0005)
+    sensor = builder.AddSystem(TactileSensorModel(plant, params=TactileSensorParams()))
+    builder.Connect(plant.get_contact_results_output_port(),
+                    sensor.get_contact_results_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+    AddTactileRandomSources(builder, sensor)
+    diagram = builder.Build()
+    contexts = []
+    for seed in (1, 2):
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        diagram.SetRandomContext(context, RandomGenerator(seed))
+        _set_pose(plant, plant.GetMyContextFromRoot(context), slide, hand, depth)
+        simulator.AdvanceTo(0.02)
+        contexts.append((simulator, sensor.GetMyContextFromRoot(context)))
+    thresholds = [sensor.taxel_parameters(c).threshold.copy() for _, c in contexts]
+    assert not np.array_equal(thresholds[0], thresholds[1])
+    for _ in range(2):
+        for (simulator, context), threshold in zip(contexts, thresholds):
+            simulator.AdvanceTo(simulator.get_context().get_time() + 0.01)
+            np.testing.assert_array_equal(sensor.taxel_parameters(context).threshold, threshold)
+
+
 def test_readings_update_at_the_sensor_period_only():
     sensor, _, _, _, readings = _simulate(3, times=(0.031, 0.039), duration=0.041)
     np.testing.assert_array_equal(readings[0], readings[1])  # held between samples (30 ms)

@@ -33,7 +33,8 @@ from geodex_drake.sensing.error_model import (
     touching_taxels,
     unresponsive_taxels,
 )
-from geodex_drake.sensing.skin_pressure import SkinSamples, convex_planes, skin_on_shape_load
+from geodex_drake.sensing.skin_pressure import (SkinPress, SkinSamples, convex_planes,
+                                                skin_on_shapes_load)
 from geodex_drake.sensing.taxel_forces import (
     TaxelLoad,
     integrate_faces_on_taxels,
@@ -172,6 +173,7 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
         self._skin_samples = SkinSamples.of(self._layout, self._p.skin_sample_spacing)
         self._pressed_shapes = {}
         self._warned = set()  # the geometries a warning named (_warn_once)
+        self._mapped_draws = None  # (the draws' bytes, their parameters): _map_draws
         self._declare_inputs()
         self._declare_state()
         self._declare_update(self._p.period, self._update)
@@ -409,12 +411,21 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
             np.reshape(draws, (self._num_fingers, self._num_taxels)), self._unresponsive_counts)
 
     def _map_draws(self, draws) -> TaxelErrorParameters:
-        u = np.asarray(draws).reshape(NUM_DRAWS_PER_TAXEL, self._num_fingers, self._num_taxels)
-        return map_taxel_parameter_draws(
-            u, threshold_range=self._p.activation_threshold_range,
-            hysteresis_range=self._p.hysteresis_range,
-            force_error_range=self._p.force_error_range,
-            noise_std_range=self._p.noise_std_range)
+        """The parameters of these draws: a memo of the last draws' (the draws are
+        latched, so an update maps the same ones), read-only arrays."""
+        u = np.asarray(draws, dtype=float)
+        key = u.tobytes()
+        if self._mapped_draws is None or self._mapped_draws[0] != key:
+            parameters = map_taxel_parameter_draws(
+                u.reshape(NUM_DRAWS_PER_TAXEL, self._num_fingers, self._num_taxels),
+                threshold_range=self._p.activation_threshold_range,
+                hysteresis_range=self._p.hysteresis_range,
+                force_error_range=self._p.force_error_range,
+                noise_std_range=self._p.noise_std_range)
+            for array in vars(parameters).values():
+                array.setflags(write=False)
+            self._mapped_draws = (key, parameters)
+        return self._mapped_draws[1]
 
     # ---- update ------------------------------------------------------------------------------
     def _update(self, context, discrete_state):
@@ -540,6 +551,10 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
                     total_normal_force=total,
                     project_onto_taxel_normals=self._p.project_onto_taxel_normals)
         finger_of_body = self._finger_of_body
+        # (finger, touched geometry) -> [its point contacts' normal force, the pressed shape]:
+        # one skin patch per touched geometry, however many point contacts press it (the
+        # multipoint skin's spheres, fingertip_contact.py).
+        pressing = {}
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             k_A = finger_of_body.get(int(info.bodyA_index()))
@@ -565,12 +580,17 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
                         layout, (p_WC - p) @ R, normal_force, n_out_W @ R,
                         radius=self._p.point_contact_radius)
                     continue
-                shape, size, stiffness = pressed
-                X_WG = query.GetPoseInWorld(touched)
-                R_WG = X_WG.rotation().matrix()
-                loads[k] += skin_on_shape_load(
-                    layout, self._skin_samples, shape, size, R_WG.T @ R,
-                    R_WG.T @ (p - X_WG.translation()), normal_force, stiffness)
+                pressing.setdefault((k, touched), [0.0, pressed])[0] += normal_force
+        presses = []  # all the pressed fingertips at once (skin_on_shapes_load)
+        for (k, touched), (normal_force, (shape, size, stiffness)) in pressing.items():
+            X_WG = query.GetPoseInWorld(touched)
+            R_WG = X_WG.rotation().matrix()
+            presses.append(SkinPress(shape, size, R_WG.T @ R_WF[k],
+                                     R_WG.T @ (p_WF[k] - X_WG.translation()), normal_force,
+                                     stiffness))
+        for (k, _), load in zip(pressing, skin_on_shapes_load(layout, self._skin_samples,
+                                                               presses)):
+            loads[k] += load
         return loads, true_forces_W
 
     def _pressed_shape(self, query, skin, touched):
