@@ -7,6 +7,8 @@ well they match their plan. This system measures that force from the plant's con
 results, for the metrics (experiments/metrics.py: non_fingertip_contact_N).
 """
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
@@ -90,7 +92,7 @@ class RobotContactMonitor(LeafSystem):
                 other = bodies[1] if bodies[0] == self._object_body else bodies[0]
                 slot = self._slot_of_body.get(other)
                 if slot is not None:
-                    forces[slot] += np.linalg.norm(info.contact_force())
+                    forces[slot] += math.hypot(*info.contact_force())  # (a 3-vector's norm)
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
@@ -98,7 +100,7 @@ class RobotContactMonitor(LeafSystem):
             for ours, other in (geometries, geometries[::-1]):
                 slot = self._slot_of_geometry.get(other)
                 if ours in self._object_geometries and slot is not None:
-                    forces[slot] += np.linalg.norm(info.F_Ac_W().translational())
+                    forces[slot] += math.hypot(*info.F_Ac_W().translational())
         return forces
 
     def _calc_body_forces(self, context, output):
