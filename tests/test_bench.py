@@ -29,6 +29,10 @@ def test_bench_planning_writes_the_table_and_json(tmp_path):
         assert row["socp_s"] > 0 and row["geometric_s"] > 0 and row["geometric_per_step_s"] > 0
         assert row["ratio_uncertain"] == row["socp_s"] / row["geometric_uncertain_s"] > 0
     assert report["estimator_us"] > 0
+    single = report["single_plan"]
+    assert single["ratio"] == single["socp_us"] / single["geometric_us"] > 0
+    assert single["ratio_warm_start"] == single["socp_us"] / single["geometric_warm_start_us"] > 0
+    assert "one plan" in result.stdout
 
 
 def test_bench_planning_says_each_case_on_stderr_and_quiet_silences_it(tmp_path, capsys):
@@ -48,9 +52,10 @@ def test_bench_planning_says_each_case_on_stderr_and_quiet_silences_it(tmp_path,
             continue
         lines = captured.err.splitlines()
         assert [line.split(";")[0] for line in lines] == [
-            "[bench planning] case 1/3: Table II, 3 steps: 5 methods x 1 runs",
-            "[bench planning] case 2/3: scaling, 2 contacts, 300 steps: 2 methods x 1 runs",
-            "[bench planning] case 3/3: the estimator: timing eq. 5"], captured.err
+            "[bench planning] case 1/4: Table II, 3 steps: 5 methods x 1 runs",
+            "[bench planning] case 2/4: one plan: 3 methods x 1 runs",
+            "[bench planning] case 3/4: scaling, 2 contacts, 300 steps: 2 methods x 1 runs",
+            "[bench planning] case 4/4: the estimator: timing eq. 5"], captured.err
         assert all(line.endswith(" s") for line in lines)
 
     def keys(tree):

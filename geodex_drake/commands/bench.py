@@ -147,6 +147,12 @@ def _print_planning(report) -> None:
           "in batch, plans as arrays);\nlist: plan_trajectory (a list of Plans); per-step: "
           "plan_forces in a loop; uncertain: geometric, robust to contact uncertainty\n"
           "(+-2 mm, +-5 deg on the 3 cm cylinder) as well.")
+    single = report.get("single_plan")
+    if single:
+        print(f"one plan ({single['configuration']}): SOCP {single['socp_us']:.0f} us, "
+              f"plan_forces {single['geometric_us']:.0f} us ({single['ratio']:.1f}x), "
+              f"warm-started from its own rows {single['geometric_warm_start_us']:.0f} us "
+              f"({single['ratio_warm_start']:.1f}x)")
     print(f"estimator (eq. 5, precomputed per contact configuration): "
           f"{report['estimator_us']:.2f} us a call; "
           f"{report['estimator_with_setup_us']:.1f} us with the set-up")

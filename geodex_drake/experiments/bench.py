@@ -216,6 +216,52 @@ def time_geometric_per_step(positions, normals) -> float:
     return time.perf_counter() - start
 
 
+# The single-plan figure's configuration: step SINGLE_PLAN_STEP of the benchmark
+# trajectory of SINGLE_PLAN_OF steps (the middle of the slide), and the calls a repeat.
+SINGLE_PLAN_STEP, SINGLE_PLAN_OF = 50, 100
+SINGLE_PLAN_CALLS = {"socp": 40, "geometric": 200, "geometric_warm_start": 200}
+
+
+def time_single_plan(repeats: int, *, before_run=None) -> dict:
+    """One plan of one configuration of the benchmark's grasp (`SINGLE_PLAN_STEP`), the
+    call a closed loop makes when its contacts change: the SOCP solve, `plan_forces`
+    from a cold start, and `plan_forces` warm-started from the rows of its own plan of
+    the same configuration (what a replan with the previous plan's rows costs when they
+    still certify). Each is the mean of SINGLE_PLAN_CALLS calls, `repeats` interleaved
+    runs, the median reported [us]."""
+    from geodex_drake.socp import SocpPlanner  # imports pydrake
+
+    positions, normals = moving_grasp_arrays(SINGLE_PLAN_OF)
+    contacts = next(_contact_sets(positions[SINGLE_PLAN_STEP:], normals[SINGLE_PLAN_STEP:]))
+    planner = SocpPlanner("clarabel")
+    rows = plan_forces(contacts, **TABLE2_PLANNER).active_rows
+    calls = {"socp": lambda: planner.solve(contacts, min_force=TABLE2_PLANNER["min_force"]),
+             "geometric": lambda: plan_forces(contacts, **TABLE2_PLANNER),
+             "geometric_warm_start": lambda: plan_forces(contacts, warm_start=rows,
+                                                         **TABLE2_PLANNER)}
+
+    def per_call(name):
+        def run():
+            count = SINGLE_PLAN_CALLS[name]
+            start = time.perf_counter()
+            for _ in range(count):
+                calls[name]()
+            return (time.perf_counter() - start) / count
+        return run
+
+    for call in calls.values():  # warm caches and imports
+        call()
+    median, _ = interleaved({name: per_call(name) for name in calls}, repeats,
+                            before_run=before_run)
+    us = {name: 1e6 * seconds for name, seconds in median.items()}
+    return {"socp_us": us["socp"], "geometric_us": us["geometric"],
+            "ratio": us["socp"] / us["geometric"],
+            "geometric_warm_start_us": us["geometric_warm_start"],
+            "ratio_warm_start": us["socp"] / us["geometric_warm_start"],
+            "configuration": f"step {SINGLE_PLAN_STEP} of moving_grasp_arrays({SINGLE_PLAN_OF})",
+            "calls_per_run": dict(SINGLE_PLAN_CALLS)}
+
+
 def interleaved(methods, repeats: int, *, before_run=None):
     """Times each of `methods` (name -> a function returning seconds) `repeats` times,
     interleaved (forwards, backwards, ...) so that all see the same machine load.
@@ -252,7 +298,8 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
                   scaling_steps=(100, 300, 1000, 3000), progress: bool = False) -> dict:
     """Table II: the SOCP and the geometric planners along the benchmark trajectory of
     each length in `steps`, `repeats` interleaved runs each (the median is reported);
-    the scaling tables (the SOCP and the arrays planner on `scaling_contacts` contacts at
+    one plan of one configuration (`time_single_plan`, as "single_plan"); the scaling
+    tables (the SOCP and the arrays planner on `scaling_contacts` contacts at
     300 steps, and on `scaling_steps` steps with 3 contacts; empty to skip); and the
     estimator's cost (time_estimator). Returns the figures as a dict (JSON-ready).
     progress: say on stderr which case and run is being timed (ProgressLine)."""
@@ -264,7 +311,7 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
     if not steps or any(int(s) != s or s < 1 for s in steps):
         raise ValueError(f"steps must be integers >= 1, got {steps!r}")
     scaling_contacts, scaling_steps = list(scaling_contacts), list(scaling_steps)
-    cases = len(steps) + len(scaling_contacts) + len(scaling_steps) + 1  # + the estimator
+    cases = len(steps) + len(scaling_contacts) + len(scaling_steps) + 2  # + single, estimator
     say = ProgressLine("bench planning", enabled=progress)
     planner = SocpPlanner("clarabel")
     report = {"benchmark": "planning", "repeats": repeats, "steps": {},
@@ -292,8 +339,12 @@ def time_planning(*, steps=(100, 300), repeats: int = 5,
             "geometric_uncertain_s": median["geometric_uncertain"],
             "ratio_uncertain": median["socp"] / median["geometric_uncertain"],
             "runs_s": times}
+    stage = f"case {len(steps) + 1}/{cases}: one plan"
+    say(stage, f"3 methods x {repeats} runs")
+    report["single_plan"] = time_single_plan(repeats,
+                                             before_run=_run_reporter(say, stage, repeats))
     report["scaling"] = _scaling(planner, repeats, scaling_contacts, scaling_steps,
-                                 say=say, first_case=len(steps) + 1, cases=cases)
+                                 say=say, first_case=len(steps) + 2, cases=cases)
     say(f"case {cases}/{cases}: the estimator", "timing eq. 5")
     report.update(time_estimator())
     say.close()

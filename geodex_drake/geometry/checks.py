@@ -59,6 +59,13 @@ def real_array(name: str, value, *, low: float = -math.inf, high: float = math.i
     if array is None or array.dtype.kind not in "iuf":  # strings, None, bools, objects
         raise ValueError(f"{name} must be numbers (an array of them), got {value!r}")
     array = np.array(array, dtype=float)
+    if array.size:  # NaN fails every comparison, and so does a NaN min or max
+        smallest, largest = array.min(), array.max()
+        if ((smallest > low if open_low else smallest >= low) and largest <= high
+                and (not finite or (-math.inf < smallest and largest < math.inf))):
+            return array
+    else:
+        return array
     inside = ~np.isnan(array) & (array > low if open_low else array >= low) & (array <= high)
     if finite:
         inside &= np.isfinite(array)
