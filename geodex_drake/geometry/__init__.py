@@ -22,8 +22,8 @@ from geodex_drake.geometry.estimation import (LINEAR_METHODS, METHODS, Estimator
                                               check_saturated, estimate_forces)
 from geodex_drake.geometry.fe_plane import DegenerateContactsError, FEPlane
 from geodex_drake.geometry.lp import LPError, LPResult, solve_lp
-from geodex_drake.geometry.planning import (TrajectoryPlan, plan_forces, plan_trajectory,
-                                            plan_trajectory_arrays)
+from geodex_drake.geometry.planning import (Planner, TrajectoryPlan, plan_forces,
+                                            plan_trajectory, plan_trajectory_arrays)
 from geodex_drake.geometry.problems import OBJECTIVES, Plan, PlanningError, RobustProblem
 from geodex_drake.geometry.uncertainty import ContactUncertainty
 
@@ -31,7 +31,7 @@ __all__ = [
     "FAMILIES", "LINEAR_METHODS", "METHODS", "OBJECTIVES",
     "ConstraintSet", "ContactSet", "ContactTrajectory", "ContactUncertainty",
     "DegenerateContactsError", "EstimatorCache", "FEPlane", "InfeasibleBoundsError", "LPError",
-    "LPResult", "LinearEstimator", "Plan", "PlanningError", "RobustProblem",
+    "LPResult", "LinearEstimator", "Plan", "Planner", "PlanningError", "RobustProblem",
     "SaturationAwareEstimate", "SaturationAwareEstimator", "TrajectoryPlan", "TrustEllipsoid",
     "check_saturated", "confidence_scale", "coverage", "estimate_forces", "plan_forces",
     "plan_trajectory", "plan_trajectory_arrays", "same_contacts", "skew", "solve_lp",
