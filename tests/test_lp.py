@@ -116,12 +116,21 @@ def test_a_wrong_simplex_answer_is_caught_and_highs_decides(monkeypatch):
     right = solve_lp(w, G, h, basis=start)
     assert right.solver == "simplex"
     wrong_basis = next(b for b in ((0, 1, 2), (3, 4, 5), (6, 7, 8)) if set(b) != set(right.basis))
-    for lie in [("optimal", list(wrong_basis), 1), ("unbounded", list(start), 1), (None, [], 9)]:
+    garbage = np.eye(3)  # not the inverse of any of these bases
+    for lie in [("optimal", list(wrong_basis), 1, garbage), ("unbounded", list(start), 1, garbage),
+                (None, [], 9, garbage)]:
         monkeypatch.setattr(lp_module, "_simplex", lambda *args, lie=lie: lie)
         result = solve_lp(w, G, h, basis=start)
         assert result.solver == "highs"
         assert_optimal(result, w, G, h)
         np.testing.assert_allclose(result.x, right.x, atol=1e-7)
+    # The right basis with a wrong inverse: the certificate's residuals refuse its x and
+    # y, and a fresh inverse gives the certified optimum.
+    monkeypatch.setattr(lp_module, "_simplex",
+                        lambda *args: ("optimal", list(right.basis), 1, garbage))
+    result = solve_lp(w, G, h, basis=start)
+    assert result.solver == "simplex"
+    np.testing.assert_allclose(result.x, right.x, atol=1e-9)
 
 
 def test_highs_failures_raise_lp_error(monkeypatch):

@@ -89,11 +89,14 @@ def solve_lp(w, G, h, *, basis=None, fallback_basis=None,
         if not _is_basis(start, G.shape):
             continue
         start = [int(i) for i in start]
-        x, y = _vertex(w, G, h, start)
+        G_B_inv = _basis_inverse(G, start)
+        if G_B_inv is None:
+            continue
+        x, y = G_B_inv @ h[start], w @ G_B_inv
         if _certificate_holds(G, h, x, y, start, tol):
             return LPResult(OPTIMAL, x, tuple(start), y, 0)
-        if y is not None and y.min() >= -tol:  # dual feasible: pivot from it
-            result = _dual_simplex(w, G, h, start, tol, max_pivots)
+        if y.min() >= -tol:  # dual feasible: pivot from it
+            result = _dual_simplex(w, G, h, start, tol, max_pivots, G_B_inv)
             if result is not None:
                 return result
             break  # a stall, or a claim of infeasibility: HiGHS decides
@@ -107,38 +110,46 @@ def cold_pivot_limit(dimension: int) -> int:
     return 4 * dimension + 20
 
 
-def _dual_simplex(w, G, h, start, tol, max_pivots=None) -> LPResult | None:
+def _dual_simplex(w, G, h, start, tol, max_pivots=None, G_B_inv=None) -> LPResult | None:
     """The certified optimum reached by the simplex on the dual from a dual-feasible
-    basis, or None where HiGHS must decide (stalled, singular, no optimum, or not
-    reached within max_pivots)."""
+    basis (G_B_inv: its inverse, if known), or None where HiGHS must decide (stalled,
+    singular, no optimum, or not reached within max_pivots). The final basis's x and y
+    come from the simplex's updated inverse, with their residuals in the certificate;
+    where that fails, from a fresh inverse."""
     try:
-        status, final, pivots = _simplex(G, w, h, start, tol, max_pivots)
+        status, final, pivots, G_B_inv = _simplex(G, w, h, start, tol, max_pivots, G_B_inv)
     except np.linalg.LinAlgError:
         return None
     if status != OPTIMAL:  # the dual looks unbounded (primal infeasible), or stalled
         return None
-    x, y = _vertex(w, G, h, final)
-    if not _certificate_holds(G, h, x, y, final, tol):
-        return None
+    x, y = G_B_inv @ h[final], w @ G_B_inv
+    if not _certificate_holds(G, h, x, y, final, tol, w):
+        G_B_inv = _basis_inverse(G, final)
+        if G_B_inv is None:
+            return None
+        x, y = G_B_inv @ h[final], w @ G_B_inv
+        if not _certificate_holds(G, h, x, y, final, tol):
+            return None
     return LPResult(OPTIMAL, x, tuple(int(i) for i in final), y, pivots, "simplex")
 
 
-def _vertex(w, G, h, rows):
-    """(x, y) of basis `rows`: G_B x = h_B, G_B^T y = w; (None, None) if G_B is singular."""
+def _basis_inverse(G, rows):
+    """G_B^-1 of basis `rows`, or None if G_B is exactly singular."""
     try:
-        G_B_inv = _inv(G[rows])
+        return _inv(G[rows])
     except np.linalg.LinAlgError:
-        return None, None
-    return G_B_inv @ h[rows], w @ G_B_inv
+        return None
 
 
-def _certificate_holds(G, h, x, y, rows, tol) -> bool:
+def _certificate_holds(G, h, x, y, rows, tol, w=None) -> bool:
     """The optimality certificate of a basis (the module docstring): x satisfies every
-    row, the basis rows with equality, and y >= 0, to within tol (False for NaN)."""
-    if x is None:
-        return False
+    row, the basis rows with equality, and y >= 0, to within tol (False for NaN); with
+    w given (x and y not from a fresh inverse), also G_B^T y = w to within tol."""
     slack = G @ x - h  # min and max of NaN are NaN, which fails every comparison
-    return bool(slack.min() >= -tol and abs(slack[rows]).max() <= tol and y.min() >= -tol)
+    holds = slack.min() >= -tol and abs(slack[rows]).max() <= tol and y.min() >= -tol
+    if holds and w is not None:
+        holds = abs(y @ G[rows] - w).max() <= tol
+    return bool(holds)
 
 
 def check_basis(G_B, h_B, w, tol, slacks, rows):
@@ -178,7 +189,7 @@ def _is_basis(basis, shape) -> bool:
             and all(0 <= int(i) < m for i in basis))
 
 
-def _simplex(G, w, h, basis, tol, max_pivots=None):
+def _simplex(G, w, h, basis, tol, max_pivots=None, G_B_inv=None):
     """The revised simplex on the dual, max h^T y s.t. G^T y = w, y >= 0, from a dual
     feasible basis (d rows of G), worked in G's rows: at basis B the primal vertex is
     x = G_B^-1 h_B, the duals are y_B = w G_B^-1, and the dual's reduced costs are the
@@ -194,7 +205,8 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
     rounding (so that two computations of the same problem in rotated coordinates,
     whose tableaus are the same, pivot alike); Bland's rule after _BLAND_AFTER * d
     degenerate pivots in a row prevents cycling.
-    Returns (status, basis, pivots); status None if it did not finish.
+    G_B_inv: the start's inverse, if known. Returns (status, basis, pivots, the final
+    basis's inverse, updated); status None if it did not finish.
     """
     m, d = G.shape
     basis = list(basis)
@@ -202,13 +214,14 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
     degenerate_run = 0
     for pivot in range(max_pivots):
         if pivot % _REFACTOR == 0:
-            G_B_inv = _inv(G[basis])
+            if pivot or G_B_inv is None:
+                G_B_inv = _inv(G[basis])
             T = G @ G_B_inv
             slack = T @ h[basis] - h
             y = (w @ G_B_inv).tolist()
         lowest = int(slack.argmin())
         if not slack[lowest] < -tol:  # basis rows' slacks are 0 to rounding
-            return OPTIMAL, basis, pivot
+            return OPTIMAL, basis, pivot, G_B_inv
         if degenerate_run > _BLAND_AFTER * d:  # Bland's rule: lowest index enters
             entering = int((slack < -tol).argmax())
         else:
@@ -222,7 +235,7 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
         ratios = [max(yi, 0.0) / v if v > threshold else np.inf for yi, v in zip(y, direction)]
         step = min(ratios)
         if step == np.inf:
-            return UNBOUNDED, basis, pivot
+            return UNBOUNDED, basis, pivot, G_B_inv
         ties = [i for i, ratio in enumerate(ratios) if ratio <= step + 1e-12]
         leaving = min(ties, key=basis.__getitem__)  # Bland's tie-break
         degenerate_run = degenerate_run + 1 if step <= tol else 0
@@ -235,10 +248,11 @@ def _simplex(G, w, h, basis, tol, max_pivots=None):
         slack -= slack[entering] * column
         row[leaving] -= 1.0
         T -= np.multiply.outer(column, row)
+        G_B_inv = G_B_inv - np.multiply.outer(G_B_inv[:, leaving] / r_l, row)
         ratio = y[leaving] / r_l
         y = [yi - ratio * v for yi, v in zip(y, direction)]
         y[leaving] = ratio
-    return None, basis, max_pivots
+    return None, basis, max_pivots, G_B_inv
 
 
 def _inv(M) -> np.ndarray:
@@ -297,10 +311,12 @@ def _highs(w, G, h, tol) -> LPResult:
                       f"duality gap {gap:.3g})")
     tight = np.flatnonzero(np.abs(slack) <= tol)
     rows = complete_basis(G, [], tight[np.argsort(-y[tight], kind="stable")])
-    x_B, y_B = _vertex(w, G, h, rows) if rows is not None else (None, None)
-    if not _certificate_holds(G, h, x_B, y_B, rows, tol):  # not at a vertex
-        return LPResult(OPTIMAL, x, None, None, 0, "highs")
-    return LPResult(OPTIMAL, x_B, tuple(rows), y_B, 0, "highs")
+    G_B_inv = None if rows is None else _basis_inverse(G, rows)
+    if G_B_inv is not None:
+        x_B, y_B = G_B_inv @ h[rows], w @ G_B_inv
+        if _certificate_holds(G, h, x_B, y_B, rows, tol):
+            return LPResult(OPTIMAL, x_B, tuple(rows), y_B, 0, "highs")
+    return LPResult(OPTIMAL, x, None, None, 0, "highs")  # not at a vertex
 
 
 def complete_basis(G, rows, candidates) -> list | None:
