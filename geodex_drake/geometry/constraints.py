@@ -27,7 +27,7 @@ import functools
 import numpy as np
 
 from geodex_drake.geometry.checks import MAX_EDGES, MAX_FORCE_N, integer, real
-from geodex_drake.geometry.contacts import LEVI_CIVITA
+from geodex_drake.geometry.contacts import LEVI_CIVITA, cross
 from geodex_drake.geometry.uncertainty import tightened
 
 FAMILIES = ("friction", "min_force", "max_force")
@@ -163,7 +163,7 @@ def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # t1: the cross product with the coordinate axis least aligned with n, e_k x n.
     t1 = np.einsum("...ij,...j->...i", _AXIS_CROSS[np.abs(n).argmin(axis=-1)], n)
     t1 /= np.sqrt(np.einsum("...i,...i->...", t1, t1))[..., None]
-    return t1, np.einsum("ijk,...j,...k->...i", LEVI_CIVITA, n, t1)
+    return t1, cross(n, t1)
 
 
 def contact_frames(normals: np.ndarray) -> np.ndarray:

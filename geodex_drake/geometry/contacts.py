@@ -150,7 +150,7 @@ class _Contacts:
         a = self.positions - np.asarray(self.com)[..., None, :]
         wrench = np.empty(np.broadcast_shapes(a.shape, f.shape)[:-2] + (6,))
         np.add(f.sum(axis=-2), self.mass * self.gravity, out=wrench[..., :3])
-        np.einsum("ijk,...nj,...nk->...i", LEVI_CIVITA, a, f, out=wrench[..., 3:])  # a x f
+        wrench[..., 3:] = cross(a, f).sum(axis=-2)
         return wrench
 
     def measurement_matrix(self) -> np.ndarray:
@@ -267,6 +267,15 @@ LEVI_CIVITA = np.zeros((3, 3, 3))
 LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
 LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
 LEVI_CIVITA.setflags(write=False)
+
+
+def cross(a, b) -> np.ndarray:
+    """a x b over the last axis, broadcast (np.cross costs several times more on small
+    arrays)."""
+    return a[..., _NEXT] * b[..., _AFTER] - a[..., _AFTER] * b[..., _NEXT]
+
+
+_NEXT, _AFTER = [1, 2, 0], [2, 0, 1]
 
 
 def skew(v) -> np.ndarray:
