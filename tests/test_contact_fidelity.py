@@ -7,7 +7,16 @@ tactile sensor.
 Per press: the fast model's taxels sum to its plant's contact force (2%), its reading's
 centroid is within 1 mm of the fine model's, and its pattern is the fine one's: the same
 taxels carry at least 5% of the load, in the same order (no pair of them swapped whose fine
-readings differ by more than 10% of the largest)."""
+readings differ by more than 10% of the largest).
+
+The multipoint skin (point contacts spread over the skin, 2 ms) on the same presses: its
+taxels sum to its plant's force and its centroid is within 1 mm of the fine model's; and
+pressed on a flat that a torque turns about the normal, it holds the flat where point
+contact (no torsional friction) lets it spin."""
+
+import dataclasses
+import functools
+import math
 
 import numpy as np
 import pytest
@@ -17,21 +26,25 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import (CoulombFriction, ExternallyAppliedSpatialForce,
                                      MultibodyPlantConfig)
-from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint
+from pydrake.multibody.tree import (FixedOffsetFrame, PrismaticJoint, RevoluteJoint,
+                                    SpatialInertia, UnitInertia)
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from geodex_drake.models import PLANT_CONFIG, AddGeodexPlant, TaxelLayout, model_url
-from geodex_drake.models.fingertip_contact import FingertipContact, SetFingertipContact
+from geodex_drake.models.fingertip_contact import (SKIN_HYDROELASTIC_MODULUS, FingertipContact,
+                                                   SetFingertipContact)
 from geodex_drake.station.scenario import LoadScenario
 from geodex_drake.systems.tactile_sensor import TactileSensorModel, TactileSensorParams
 
 FINE = FingertipContact()
 FAST = FingertipContact(model="point")
+MULTIPOINT = FingertipContact(model="multipoint")
 # Each model at its plant step: the model files' for the fine skin, the fast scenarios' for
-# point contact (diagrams/geodex.scenarios.yaml).
-TIME_STEP = {"hydroelastic": PLANT_CONFIG["time_step"],
-             "point": LoadScenario(scenario_name="wrench_grasp").plant_config.time_step}
+# point contact (diagrams/geodex.scenarios.yaml), and theirs for the multipoint skin.
+FAST_STEP = LoadScenario(scenario_name="wrench_grasp").plant_config.time_step
+TIME_STEP = {"hydroelastic": PLANT_CONFIG["time_step"], "point": FAST_STEP,
+             "multipoint": FAST_STEP}
 INDEX = 1  # the sensor's finger order: thumb, index, middle, ring
 HAND_Q = np.zeros(16)
 HAND_Q[[5, 6, 9, 10]] = 1.5  # middle and ring curled out of the way, index straight
@@ -64,7 +77,24 @@ def _press(contact, kind, load, angle_deg, offset, *, skin_pressure=True):
     [m] along the fingertip's y; the hand's joints locked) and returns (taxel forces (42,),
     the plant's contact force on the fingertip along the slide and its magnitude [N]).
     skin_pressure False leaves the sensor's geometry_query unconnected: a point contact's
-    force is then spread over the nearby taxels."""
+    force is then spread over the nearby taxels. Cached: the fine presses serve two tests."""
+    return _cached_press(dataclasses.astuple(contact), kind, load, angle_deg, offset,
+                         skin_pressure)
+
+
+@functools.lru_cache(maxsize=None)
+def _cached_press(contact_fields, kind, load, angle_deg, offset, skin_pressure):
+    readings, along, force, _ = _settle(FingertipContact(*contact_fields), kind, load,
+                                        angle_deg, offset, skin_pressure=skin_pressure)
+    return readings, along, force
+
+
+def _settle(contact, kind, load, angle_deg, offset, *, skin_pressure=True, twist=None):
+    """_press's simulation. twist None: the object is welded to the world, frictionless;
+    twist (torque [N m], friction): the object is a body on a revolute joint about the
+    press direction through the pressed point, with that friction coefficient, and the
+    torque turns it about the joint. Returns _press's figures and the object's angle on
+    the joint at the end [rad] (0 when welded)."""
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(**dict(PLANT_CONFIG, time_step=TIME_STEP[contact.model]))
     plant, scene_graph, parser = AddGeodexPlant(builder, plant_config=config)
@@ -89,10 +119,22 @@ def _press(contact, kind, load, angle_deg, offset, *, skin_pressure=True):
     properties = ProximityProperties()
     AddRigidHydroelasticProperties(0.004, properties)
     # Frictionless: the contact force is all normal, whatever the pose settles to.
-    properties.AddProperty("material", "coulomb_friction", CoulombFriction(0.0, 0.0))
-    target = plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform(R_WG, p_WC + extent * n_H + offset * y_H),
-        shape, "object", properties)
+    mu = 0.0 if twist is None else twist[1]
+    properties.AddProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+    X_WG = RigidTransform(R_WG, p_WC + extent * n_H + offset * y_H)
+    if twist is None:
+        target = plant.RegisterCollisionGeometry(plant.world_body(), X_WG, shape, "object",
+                                                 properties)
+    else:  # a 0.1 kg body, its origin on the joint's axis at the pressed point
+        mass, side = 0.1, 2 * extent
+        turned = plant.AddRigidBody("object", plant.AddModelInstance("object"), SpatialInertia(
+            mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)))
+        joint = plant.AddJoint(RevoluteJoint(
+            "twist", plant.AddFrame(FixedOffsetFrame("twist_axis", plant.world_frame(),
+                                                     RigidTransform(p_WC))),
+            turned.body_frame(), n_H))
+        target = plant.RegisterCollisionGeometry(
+            turned, RigidTransform(p_WC).inverse() @ X_WG, shape, "object", properties)
     plant.Finalize()
     # Only the index fingertip touches the object.
     others = [g for body in plant.GetBodyIndices(hand) if plant.get_body(body).name() != "index_tip"
@@ -117,14 +159,21 @@ def _press(contact, kind, load, angle_deg, offset, *, skin_pressure=True):
     push = ExternallyAppliedSpatialForce()
     push.body_index = plant.GetBodyByName("palm_link", hand).index()
     push.F_Bq_W = SpatialForce(np.zeros(3), load * n_H)
-    plant.get_applied_spatial_force_input_port().FixValue(plant_context, [push])
+    pushes = [push]
+    if twist is not None:
+        turn = ExternallyAppliedSpatialForce()
+        turn.body_index = turned.index()
+        turn.F_Bq_W = SpatialForce(twist[0] * n_H, np.zeros(3))
+        pushes.append(turn)
+    plant.get_applied_spatial_force_input_port().FixValue(plant_context, pushes)
     simulator.AdvanceTo(SETTLE_S)
     readings = sensor.get_taxel_forces_output_port().Eval(
         sensor.GetMyContextFromRoot(context)).reshape(4, -1)[INDEX]
     body = plant.GetBodyByName("index_tip")
     results = plant.get_contact_results_output_port().Eval(plant_context)
     force = _contact_force_on(plant, results, body)
-    return readings, -force @ n_H, np.linalg.norm(force)
+    angle = 0.0 if twist is None else joint.get_angle(plant_context)
+    return readings, -force @ n_H, np.linalg.norm(force), angle
 
 
 _X_HF = None
@@ -230,3 +279,45 @@ def test_negative_control_a_spread_point_force_does_not_read_like_the_fine_skin(
         spread = _press(FAST, *case, skin_pressure=False)[0]
         failing.append(bool(_disagreements(fine, spread)))
     assert all(failing), failing
+
+
+MULTIPOINT_CASES = [CASES[i] for i in (0, 1, 2, 4, 7, 10)]
+
+
+@pytest.mark.parametrize("kind, load, angle, offset", MULTIPOINT_CASES)
+def test_multipoint_contact_reads_like_the_fine_one(kind, load, angle, offset):
+    """The multipoint skin settles under the load, its taxels (the skin patch rebuilt from
+    the geometry, for its points' summed normal force) sum to its plant's contact force,
+    and its reading's centroid is within 1 mm of the fine model's."""
+    fine, fine_along, _ = _press(FINE, kind, load, angle, offset)
+    multi, multi_along, multi_force = _press(MULTIPOINT, kind, load, angle, offset)
+    np.testing.assert_allclose([fine_along, multi_along], load, rtol=0.02)
+    np.testing.assert_allclose(multi.sum(), multi_force, rtol=0.02)
+    assert np.linalg.norm(_centroid(multi) - _centroid(fine)) <= 1e-3
+
+
+def _torsion_capacity(load, mu):
+    """The largest torque [N m] that friction `mu` can carry about the normal of the fine
+    skin's patch pressed on a flat with `load` [N]: pressure (E / r) x depth over a circle
+    of radius a = sqrt(2 r d), load pi E d^2, so the pressure falls as 1 - (rho / a)^2 and
+    the torque is mu load 8 a / 15."""
+    radius = TaxelLayout.load().radius
+    depth = math.sqrt(load / (math.pi * SKIN_HYDROELASTIC_MODULUS))
+    return mu * load * 8.0 / 15.0 * math.sqrt(2.0 * radius * depth)
+
+
+def test_multipoint_contact_resists_a_twist_and_point_contact_does_not():
+    """The index fingertip pressed with 3 N on a flat (friction 0.8) that half the fine
+    patch's torsional capacity turns about the normal: the multipoint skin holds it as the
+    fine skin does (both creep by about a degree in 0.4 s: the solver's regularized
+    friction), within 1.5 times the fine skin's angle and under 2 degrees; point contact,
+    the negative control, carries no torque about its one point and lets it spin (more
+    than a radian). (At 1.5 times the capacity both skins let it spin.)"""
+    load, mu = 3.0, 0.8
+    torque = 0.5 * _torsion_capacity(load, mu)
+    held = _settle(MULTIPOINT, "flat", load, 0, 0.0, twist=(torque, mu))
+    fine = _settle(FINE, "flat", load, 0, 0.0, twist=(torque, mu))
+    spun = _settle(FAST, "flat", load, 0, 0.0, twist=(torque, mu))
+    np.testing.assert_allclose([held[1], fine[1]], load, rtol=0.02)  # pressed with the load
+    assert abs(held[3]) < min(1.5 * abs(fine[3]), math.radians(2.0)), (held[3], fine[3])
+    assert abs(spun[3]) > 1.0, spun[3]

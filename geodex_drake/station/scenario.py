@@ -421,10 +421,11 @@ class Scenario(FieldsOnly):
         if not self.effort_check.enabled:
             refuse_unused("effort_check.", self.effort_check, EffortCheckParams(),
                           "effort_check.enabled is false")
-        if self.fingertip_contact.model == "point":
+        if self.fingertip_contact.is_point_contact:
             refuse_unused("tactile.", self.tactile, TactileSensorParams(),
-                          "they shape the hydroelastic pressure field, and "
-                          "fingertip_contact.model is 'point'", names=HYDROELASTIC_TACTILE_FIELDS)
+                          f"they shape the hydroelastic pressure field, and "
+                          f"fingertip_contact.model is {self.fingertip_contact.model!r}",
+                          names=HYDROELASTIC_TACTILE_FIELDS)
         for key, check in self._system_checks():
             try:
                 check()
