@@ -38,6 +38,11 @@ def test_the_cells_cover_the_whole_skin_capsule_once(samples):
     spread = np.linalg.norm(samples.points_F - samples.block_centres[samples.block], axis=1)
     assert np.all(spread <= samples.block_reach[samples.block] + 1e-15)
     assert samples.block_reach.max() < SkinSamples.BLOCK * 5e-4 * 1.5
+    # stored block by block: block b's points are block_starts[b]:block_starts[b + 1]
+    starts = samples.block_starts
+    assert starts[0] == 0 and starts[-1] == len(samples.areas)
+    np.testing.assert_array_equal(samples.block, np.repeat(np.arange(len(starts) - 1),
+                                                           np.diff(starts)))
 
 
 @pytest.mark.parametrize("shape, size, point, distance, normal", [

@@ -39,7 +39,8 @@ class SkinSamples:
     Voronoi patch holds each point. The points are grouped in blocks of neighbours, so
     that a press tests only the blocks near the object: block (M,) each point's block,
     block_centres (B, 3) [m], block_reach (B,) [m] how far a block's points lie from its
-    centre at most."""
+    centre at most, block_starts (B + 1,) where each block's points start: they are
+    stored block by block, block b's at block_starts[b]:block_starts[b + 1]."""
 
     points_F: np.ndarray
     normals_F: np.ndarray
@@ -48,6 +49,7 @@ class SkinSamples:
     block: np.ndarray
     block_centres: np.ndarray
     block_reach: np.ndarray
+    block_starts: np.ndarray
 
     BLOCK = 6  # points per block side
     @classmethod
@@ -83,6 +85,8 @@ class SkinSamples:
         blocks = [_grid_blocks(rows, n_azimuth, cls.BLOCK) for rows in (n_polar, n_z, n_polar)]
         block = np.concatenate([b + sum(int(c.max()) + 1 for c in blocks[:k])
                                 for k, b in enumerate(blocks)])
+        order = np.argsort(block, kind="stable")  # block by block
+        points, normals, areas, block = points[order], normals[order], areas[order], block[order]
         weight = np.bincount(block, areas)
         centres = np.stack([np.bincount(block, areas * points[:, k]) for k in range(3)],
                            axis=1) / weight[:, None]
@@ -90,7 +94,8 @@ class SkinSamples:
         np.maximum.at(reach, block, np.sqrt(((points - centres[block]) ** 2).sum(axis=1)))
         return cls(points_F=points, normals_F=normals, areas=areas,
                    taxel=nearest_taxels(layout, points), block=block, block_centres=centres,
-                   block_reach=reach)
+                   block_reach=reach,
+                   block_starts=np.searchsorted(block, np.arange(len(weight) + 1)))
 
 
 def _grid_blocks(rows: int, columns: int, size: int) -> np.ndarray:
@@ -270,7 +275,12 @@ def _press_shape(layout, samples, presses, loads, max_shift, *, whole) -> list[i
         centre_distance, _ = signed_distance(shape, size, centres_G.reshape(-1, 3),
                                              with_normals=False)
         near = (centre_distance.reshape(K, -1) - samples.block_reach) < max_shift
-        press, chosen = np.nonzero(near[:, samples.block])   # press by press
+        near_press, near_block = np.nonzero(near)             # press by press
+        first = samples.block_starts[near_block]
+        counts = samples.block_starts[near_block + 1] - first
+        press = np.repeat(near_press, counts)
+        # each near block's points, first[b], first[b] + 1, ...: a running count, shifted
+        chosen = np.arange(len(press)) + np.repeat(first - (np.cumsum(counts) - counts), counts)
     ends = np.cumsum(np.bincount(press, minlength=K))
     points_G = np.concatenate([samples.points_F[c] @ R[k].T + p[k] for k, c in
                                enumerate(np.split(chosen, ends[:-1]))])
