@@ -189,7 +189,7 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
 
     def estimate(self, context) -> tuple[np.ndarray, Status]:
         """The estimate from the inputs now: (estimated_forces_W, status)."""
-        forces, status, _ = self._estimate(context)
+        forces, status = self._estimate(context)[:2]
         return forces, status
 
     def observable(self, context) -> np.ndarray:
@@ -197,7 +197,8 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
         return self._estimate(context)[2]
 
     def _estimate(self, context):
-        """(estimated_forces_W, status, observable projector (3 n, 3 n))."""
+        """(estimated_forces_W, status, observable projector (3 n, 3 n), the touching grasp
+        fingers' indices, saturated_fingers (n,))."""
         self._check_prior_connected(context)
         n = len(self._hand_fingers)
         touching, inputs = self._read_contacts(context, self._fingers)
@@ -210,18 +211,19 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
         unit = normals[touching] / np.linalg.norm(normals[touching], axis=1, keepdims=True)
         raw_observable.reshape(n, 3, n, 3)[touching, :, touching, :] = (
             unit[:, :, None] * unit[:, None, :])
+        flags = self._saturated_fingers(context, touching)
         if len(touching) < 2:
-            return raw, Status.TOO_FEW_CONTACTS, raw_observable
-        saturated = self._saturated_fingers(context, touching)[touching] > 0.5
+            return raw, Status.TOO_FEW_CONTACTS, raw_observable, touching, flags
+        saturated = flags[touching] > 0.5
         ok = Status.SATURATED if saturated.any() else Status.OK
         if self._params.method == "raw":
-            return raw, ok, raw_observable
+            return raw, ok, raw_observable, touching, flags
         contacts = make_contact_set(finger_indices=touching, object_params=self._object,
                                     **inputs)
         try:
             estimator = self._estimators.estimator(contacts)
         except DegenerateContactsError:
-            return raw, Status.DEGENERATE, raw_observable
+            return raw, Status.DEGENERATE, raw_observable, touching, flags
         prior = self._prior_forces(context, touching)
         if self._params.method == "saturation_aware":
             try:
@@ -233,7 +235,7 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
         else:
             forces, K = estimator.estimate(readings[touching], prior), estimator.K
         return (scatter_forces(forces, touching, self._num_extrinsic, n), ok,
-                _finger_projector(K[:3 * len(touching)], touching, n))
+                _finger_projector(K[:3 * len(touching)], touching, n), touching, flags)
 
     def _check_prior_connected(self, context) -> None:
         """Refuses to estimate with prior "plan" and nothing on prior_forces_W (it would
@@ -273,10 +275,10 @@ class ForceEstimator(ContactInputs, UpdatedOutputs, LeafSystem):
         return flags
 
     def _update(self, context, discrete_state):
-        forces, status, observable = self._estimate(context)
+        forces, status, observable, touching, saturated = self._estimate(context)
         discrete_state.get_mutable_vector(self._observable_state).SetFromVector(
             observable.reshape(-1))
-        saturated, missing = self.finger_flags(context)
+        missing = self._missing(touching)  # (finger_flags', from the same inputs)
         discrete_state.get_mutable_vector(self._forces_state).SetFromVector(forces)
         discrete_state.get_mutable_vector(self._status_state).SetFromVector([float(status)])
         discrete_state.get_mutable_vector(self._saturated_state).SetFromVector(saturated)
