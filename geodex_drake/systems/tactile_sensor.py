@@ -582,12 +582,14 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
                     continue
                 pressing.setdefault((k, touched), [0.0, pressed])[0] += normal_force
         presses = []  # all the pressed fingertips at once (skin_on_shapes_load)
+        poses = {}    # each touched geometry's (R_WG, p_WG), looked up once
         for (k, touched), (normal_force, (shape, size, stiffness)) in pressing.items():
-            X_WG = query.GetPoseInWorld(touched)
-            R_WG = X_WG.rotation().matrix()
-            presses.append(SkinPress(shape, size, R_WG.T @ R_WF[k],
-                                     R_WG.T @ (p_WF[k] - X_WG.translation()), normal_force,
-                                     stiffness))
+            if touched not in poses:
+                X_WG = query.GetPoseInWorld(touched)
+                poses[touched] = (X_WG.rotation().matrix(), X_WG.translation())
+            R_WG, p_WG = poses[touched]
+            presses.append(SkinPress(shape, size, R_WG.T @ R_WF[k], R_WG.T @ (p_WF[k] - p_WG),
+                                     normal_force, stiffness))
         for (k, _), load in zip(pressing, skin_on_shapes_load(layout, self._skin_samples,
                                                                presses)):
             loads[k] += load
