@@ -208,7 +208,10 @@ screwdriver_pivot:
   - add_directives: {file: package://geodex_models/directives/objects/screwdriver_pivot.dmd.yaml}
   # The fine skin: a 2-finger pinch of the leaning handle needs the pressure patches'
   # torsional friction about the pinch axis, which point contact lacks (with the fast
-  # model the screwdriver turned 13 deg in the pinch within 0.5 s and fell).
+  # model the screwdriver turned 13 deg in the pinch within 0.5 s and fell). The
+  # multipoint skin has it too, at a fraction of the cost but not real time
+  # (--set fingertip_contact.model=multipoint --set plant_config.time_step=0.002;
+  # docs/notes/simulation_speed.md).
   fingertip_contact: {model: hydroelastic}
   duration: 9.0
   grasp:
