@@ -62,6 +62,11 @@ class FEPlane:
     def from_contacts(cls, contacts) -> "FEPlane":
         """The FE-plane of a ContactSet; raises DegenerateContactsError if no
         contact forces balance the weight."""
+        if contacts.num_contacts >= 3:  # fe_plane_groups' closed form, without its grouping
+            B, f0, certified = _closed_form(contacts.positions[None], contacts.com[None],
+                                            contacts.gravity[None], contacts.mass)
+            if certified[0]:
+                return cls(B=B[:, :, 0], f0=f0[:, 0], rank=6)
         groups, errors = fe_plane_groups(contacts)
         if errors:
             raise errors[0]

@@ -475,12 +475,13 @@ def _in_equilibrium(contacts, forces) -> np.ndarray:
     """(K,) True where the forces (K, n, 3) balance the weight on the contacts
     themselves (a ContactTrajectory of K steps, or a ContactSet and K = 1) to
     EQUILIBRIUM_TOLERANCE, independently of the FE-plane they were planned on."""
-    wrench = contacts.net_wrench(forces)
-    weight = contacts.mass * np.linalg.norm(np.atleast_2d(contacts.gravity), axis=-1)
+    wrench = contacts.net_wrench(forces).reshape(-1, 2, 3)   # (K, force and torque, 3)
+    force, torque = np.sqrt(np.einsum("kij,kij->ik", wrench, wrench))
+    gravity = np.atleast_2d(contacts.gravity)
+    weight = contacts.mass * np.sqrt(np.einsum("ki,ki->k", gravity, gravity))
     tolerance = EQUILIBRIUM_TOLERANCE * np.maximum(weight, 1.0) \
         + 1e-14 * np.abs(forces).sum(axis=(1, 2))
-    return ((np.linalg.norm(wrench[:, :3], axis=1) <= tolerance)
-            & (np.linalg.norm(wrench[:, 3:], axis=1) <= tolerance + contacts.torque_tolerance))
+    return (force <= tolerance) & (torque <= tolerance + contacts.torque_tolerance)
 
 
 def _equilibrium_error(contacts, forces) -> PlanningError:
