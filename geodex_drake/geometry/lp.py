@@ -196,9 +196,10 @@ def _simplex(G, w, h, basis, tol, max_pivots=None, G_B_inv=None):
     primal slacks G x - h. A negative slack enters; the ratio test on y_B picks the row
     that leaves.
 
-    It keeps the tableau T = G G_B^-1 (each row in terms of the basis rows) and the
-    slacks, updated at each pivot (O(m d)) and rebuilt every _REFACTOR pivots; the
-    final basis is certified by its caller with a fresh inverse. The entering row is
+    It keeps the tableau T = G G_B^-1 (each row in terms of the basis rows), the slacks,
+    G_B^-1 and x in one array [[T, slack], [G_B^-1, x]], which one rank-one update per
+    pivot keeps current (O(m d)); it is rebuilt every _REFACTOR pivots, and its caller
+    certifies the final basis with the residuals of its x and y. The entering row is
     the one most violated per unit length of its tableau row (dual steepest edge:
     from the minimum-force rows it takes 99 pivots at d = 42 where the most negative
     slack takes 1588, docs/notes/planner_speed.md), the first of those equal to
@@ -216,12 +217,16 @@ def _simplex(G, w, h, basis, tol, max_pivots=None, G_B_inv=None):
         if pivot % _REFACTOR == 0:
             if pivot or G_B_inv is None:
                 G_B_inv = _inv(G[basis])
-            T = G @ G_B_inv
-            slack = T @ h[basis] - h
+            x = G_B_inv @ h[basis]
+            tableau = np.empty((m + d, d + 1))
+            np.matmul(G, G_B_inv, out=tableau[:m, :d])
+            np.subtract(G @ x, h, out=tableau[:m, d])
+            tableau[m:, :d], tableau[m:, d] = G_B_inv, x
+            T, slack = tableau[:m, :d], tableau[:m, d]
             y = (w @ G_B_inv).tolist()
         lowest = int(slack.argmin())
         if not slack[lowest] < -tol:  # basis rows' slacks are 0 to rounding
-            return OPTIMAL, basis, pivot, G_B_inv
+            return OPTIMAL, basis, pivot, tableau[m:, :d]
         if degenerate_run > _BLAND_AFTER * d:  # Bland's rule: lowest index enters
             entering = int((slack < -tol).argmax())
         else:
@@ -229,30 +234,27 @@ def _simplex(G, w, h, basis, tol, max_pivots=None, G_B_inv=None):
             best = float(score.min())
             entering = int((score <= best + _TIE * max(1.0, -best)).argmax())
         # The ratio test, on Python floats (d is small).
-        row = T[entering].copy()
-        direction = row.tolist()
-        threshold = 1e-12 * max(1.0, max(abs(v) for v in direction))
+        row = tableau[entering].copy()      # [r, slack_e]: r = G[entering] G_B^-1
+        direction = row[:d].tolist()
+        threshold = 1e-12 * max(1.0, max(map(abs, direction)))
         ratios = [max(yi, 0.0) / v if v > threshold else np.inf for yi, v in zip(y, direction)]
         step = min(ratios)
         if step == np.inf:
-            return UNBOUNDED, basis, pivot, G_B_inv
+            return UNBOUNDED, basis, pivot, tableau[m:, :d]
         ties = [i for i, ratio in enumerate(ratios) if ratio <= step + 1e-12]
         leaving = min(ties, key=basis.__getitem__)  # Bland's tie-break
         degenerate_run = degenerate_run + 1 if step <= tol else 0
-        # Row l of G_B becomes G[entering] (r = its tableau row): the vertex moves along
-        # the edge that frees row l until row e is tight, and
-        # G_B'^-1 = G_B^-1 - G_B^-1[:, l] (r - e_l) / r_l.
+        # Row l of G_B becomes G[entering]: G_B'^-1 = G_B^-1 - G_B^-1[:, l] (r - e_l) / r_l
+        # (and T' the same with T), and the vertex moves along the edge that frees row l
+        # until row e is tight: x' = x - slack_e G_B^-1[:, l] / r_l (and the slacks alike).
         basis[leaving] = entering
         r_l = direction[leaving]
-        column = T[:, leaving] / r_l
-        slack -= slack[entering] * column
         row[leaving] -= 1.0
-        T -= np.multiply.outer(column, row)
-        G_B_inv = G_B_inv - np.multiply.outer(G_B_inv[:, leaving] / r_l, row)
+        tableau -= np.multiply.outer(tableau[:, leaving] / r_l, row)
         ratio = y[leaving] / r_l
         y = [yi - ratio * v for yi, v in zip(y, direction)]
         y[leaving] = ratio
-    return None, basis, max_pivots, G_B_inv
+    return None, basis, max_pivots, tableau[m:, :d]
 
 
 def _inv(M) -> np.ndarray:
