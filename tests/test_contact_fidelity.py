@@ -9,8 +9,8 @@ centroid is within 1 mm of the fine model's, and its pattern is the fine one's: 
 taxels carry at least 5% of the load, in the same order (no pair of them swapped whose fine
 readings differ by more than 10% of the largest).
 
-The multipoint skin (point contacts spread over the skin, 2 ms) on the same presses: its
-taxels sum to its plant's force and its centroid is within 1 mm of the fine model's; and
+The multipoint skin (point contacts spread over the skin, 2 ms) on the same presses, by the
+same checks; and
 pressed on a flat that a torque turns about the normal, it holds the flat where point
 contact (no torsional friction) lets it spin."""
 
@@ -281,19 +281,16 @@ def test_negative_control_a_spread_point_force_does_not_read_like_the_fine_skin(
     assert all(failing), failing
 
 
-MULTIPOINT_CASES = [CASES[i] for i in (0, 1, 2, 4, 7, 10)]
-
-
-@pytest.mark.parametrize("kind, load, angle, offset", MULTIPOINT_CASES)
+@pytest.mark.parametrize("kind, load, angle, offset", CASES)
 def test_multipoint_contact_reads_like_the_fine_one(kind, load, angle, offset):
     """The multipoint skin settles under the load, its taxels (the skin patch rebuilt from
     the geometry, for its points' summed normal force) sum to its plant's contact force,
-    and its reading's centroid is within 1 mm of the fine model's."""
+    and its reading is the fine model's by the fast model's checks (centroid, pattern)."""
     fine, fine_along, _ = _press(FINE, kind, load, angle, offset)
     multi, multi_along, multi_force = _press(MULTIPOINT, kind, load, angle, offset)
     np.testing.assert_allclose([fine_along, multi_along], load, rtol=0.02)
     np.testing.assert_allclose(multi.sum(), multi_force, rtol=0.02)
-    assert np.linalg.norm(_centroid(multi) - _centroid(fine)) <= 1e-3
+    assert not _disagreements(fine, multi)
 
 
 def _torsion_capacity(load, mu):
