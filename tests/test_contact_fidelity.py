@@ -10,9 +10,8 @@ taxels carry at least 5% of the load, in the same order (no pair of them swapped
 readings differ by more than 10% of the largest).
 
 The multipoint skin (point contacts spread over the skin, 2 ms) on the same presses, by the
-same checks; and
-pressed on a flat that a torque turns about the normal, it holds the flat where point
-contact (no torsional friction) lets it spin."""
+same checks; and pressed on a flat that a torque turns about the normal, it holds the flat
+where point contact (no torsional friction) lets it spin."""
 
 import dataclasses
 import functools
