@@ -43,6 +43,16 @@ def test_a_planner_refuses_bad_options_by_name(options, named):
         Planner(**options)
 
 
+def test_plan_forces_keeps_a_planner_per_set_of_options_shapes_included():
+    """A scalar contact uncertainty and a one-element array are other options: a 3-contact
+    set takes the scalar and refuses the array (ValueError naming the field), whatever was
+    planned before."""
+    contacts = grasps(1)[0]
+    plan_forces(contacts, contact_uncertainty=dict(position=0.001))
+    with pytest.raises(ValueError, match="contact_uncertainty.position"):
+        plan_forces(contacts, contact_uncertainty=dict(position=[0.001]))
+
+
 def test_plan_forces_and_the_planner_give_the_same_plans():
     planner = Planner(min_force=0.5, edges=12)
     for contacts in grasps(12):

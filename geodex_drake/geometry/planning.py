@@ -147,7 +147,8 @@ class Planner:
     has planned (`problems.ProblemRows`: the rows' layout, the fingers, the ellipsoid's
     weights), so that a plan of a known kind costs a few numpy calls and one small solve.
     `plan_forces`, `plan_trajectory` and `plan_trajectory_arrays` call a Planner's
-    methods (one Planner per set of options, kept); the ForcePlanner system holds one.
+    methods (one Planner per set of options, kept), and so do the ForcePlanner system's
+    plans, which go through `plan_forces`.
 
         planner = Planner(min_force=0.5, edges=12)
         plan = planner.plan(contacts)
@@ -237,20 +238,20 @@ def _planner(objective, min_force, edges, max_force, confidence, contact_uncerta
              extrinsic_min_force) -> Planner:
     """The kept Planner of these options (a new one for options not seen before)."""
     uncertainty = ContactUncertainty.of(contact_uncertainty)
+    options = dict(min_force=min_force, edges=edges, objective=objective, confidence=confidence,
+                   max_force=max_force, contact_uncertainty=uncertainty,
+                   extrinsic_min_force=extrinsic_min_force)
     key = (objective, min_force, edges, max_force, confidence, extrinsic_min_force,
            None if uncertainty is None else tuple(
-               np.asarray(getattr(uncertainty, name)).tobytes()
-               for name in ("position", "normal", "curvature")))
+               (value.shape, value.tobytes()) for value in (
+                   np.asarray(getattr(uncertainty, name), dtype=float)
+                   for name in ("position", "normal", "curvature"))))
     try:
         planner = _PLANNERS.get(key)
     except TypeError:  # an unhashable (bad) argument: the Planner says what is wrong
-        return Planner(min_force=min_force, edges=edges, objective=objective,
-                       confidence=confidence, max_force=max_force,
-                       contact_uncertainty=uncertainty, extrinsic_min_force=extrinsic_min_force)
+        return Planner(**options)
     if planner is None:
-        planner = Planner(min_force=min_force, edges=edges, objective=objective,
-                          confidence=confidence, max_force=max_force,
-                          contact_uncertainty=uncertainty, extrinsic_min_force=extrinsic_min_force)
+        planner = Planner(**options)
         if len(_PLANNERS) >= _MAX_KINDS:
             _PLANNERS.pop(next(iter(_PLANNERS)))
         _PLANNERS[key] = planner
