@@ -146,8 +146,10 @@ class TactileSensorModel(UpdatedOutputs, LeafSystem):
     fingertip applies on the object (HydroelasticContactInfo.F_Ac_W, signed) and n_mean the
     unit pressure-weighted mean face normal pointing out of the skin (for a flat press: the
     surface normal, so the taxels sum to the force normal to it). With point contact and the
-    geometry_query input, the normal force f_Bc_W . n is shaped by the skin's pressure on the
-    touched shape (sensing/skin_pressure.py: a Box, Sphere, Cylinder, Capsule, HalfSpace, or
+    geometry_query input, the normal force f_Bc_W . n (summed over a fingertip's point
+    contacts with one geometry, as the multipoint skin's spheres make several) is shaped by
+    the skin's pressure on the touched shape (sensing/skin_pressure.py: a Box, Sphere,
+    Cylinder, Capsule, HalfSpace, or
     a Mesh or Convex as its convex hull, as Drake's point contact takes it); without the
     input, or for another shape (a warning names it, once per geometry), it is spread over
     the taxels within ``point_contact_radius``. Every collision geometry of a fingertip body
