@@ -14,10 +14,11 @@ Every answer is certified against its own problem before it is returned:
   (`_simplex`, on the dual max h^T y s.t. G^T y = w, y >= 0) reach the optimum; the
   final basis is certified again. Where the previous rows are not dual feasible either
   (the problem moved further), the pivots start from a fallback basis that is dual
-  feasible (the planner's minimum-force rows);
-- everything else (no dual-feasible start, a stalled or singular pivot, a claim of
-  infeasibility, a basis that fails its certificate) is decided by HiGHS
-  (scipy.optimize.linprog), whose optimum is certified by its own duals.
+  feasible (the planner's minimum-force rows), for at most `cold_pivot_limit` pivots;
+- everything else (no dual-feasible start, a stalled or singular pivot, a cold start
+  over its pivot limit, a claim of infeasibility, a basis that fails its certificate)
+  is decided by HiGHS (scipy.optimize.linprog), whose optimum is certified by its own
+  duals.
 
 The hand-written simplex keeps its place for speed: HiGHS through scipy costs about
 1.5 ms a call, several times a few pivots' cost here (docs/notes/planner_speed.md has

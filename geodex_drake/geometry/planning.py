@@ -18,9 +18,12 @@ step of contacts that keep their number and kinds, so the previous optimum's row
 usually are the next one's. For the default objective nothing loops over the steps
 in Python except where those rows change:
 
-- every step's problem is built at once (`problems.RobustProblems`);
+- every step's problem is built at once (`problems.RobustProblems`; one configuration's
+  directly, `problems.ProblemRows.problem`, and a `Planner` keeps each kind of contacts'
+  rows);
 - the rows carried over are certified on a whole run of steps at once
-  (`lp.check_basis`: d x d solves, feasibility and dual signs);
+  (`lp.check_basis`: d x d inverses, feasibility and dual signs, the slacks from the
+  forces in the contacts' frames);
 - only the first step where they fail is solved (`lp.solve_lp`, warm-started from
   them; certified, HiGHS where the simplex cannot be trusted), and so is the step
   after it; once a step keeps its rows, the checks resume in batches;
