@@ -27,7 +27,7 @@ import functools
 import numpy as np
 
 from geodex_drake.geometry.checks import MAX_EDGES, MAX_FORCE_N, integer, real
-from geodex_drake.geometry.contacts import LEVI_CIVITA, cross
+from geodex_drake.geometry.contacts import cross, skew
 from geodex_drake.geometry.uncertainty import tightened
 
 FAMILIES = ("friction", "min_force", "max_force")
@@ -173,7 +173,7 @@ def contact_frames(normals: np.ndarray) -> np.ndarray:
 
 
 # _AXIS_CROSS[k] @ v = e_k x v.
-_AXIS_CROSS = np.ascontiguousarray(LEVI_CIVITA.transpose(1, 0, 2))
+_AXIS_CROSS = skew(np.eye(3))
 _AXIS_CROSS.setflags(write=False)
 
 

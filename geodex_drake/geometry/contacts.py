@@ -262,11 +262,11 @@ def _at(vector, k):
     return vector if vector.ndim == 1 else vector[k]
 
 
-# LEVI_CIVITA[i, j, k] = eps_ijk: (a x b)_i = sum_jk eps_ijk a_j b_k.
-LEVI_CIVITA = np.zeros((3, 3, 3))
-LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
-LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
-LEVI_CIVITA.setflags(write=False)
+# _LEVI_CIVITA[i, j, k] = eps_ijk: (a x b)_i = sum_jk eps_ijk a_j b_k.
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[[0, 1, 2], [1, 2, 0], [2, 0, 1]] = 1.0
+_LEVI_CIVITA[[0, 1, 2], [2, 0, 1], [1, 2, 0]] = -1.0
+_LEVI_CIVITA.setflags(write=False)
 
 
 def cross(a, b) -> np.ndarray:
@@ -280,8 +280,4 @@ _NEXT, _AFTER = [1, 2, 0], [2, 0, 1]
 
 def skew(v) -> np.ndarray:
     """The matrix [v]x with [v]x u = v x u; for (..., 3) input, one per vector."""
-    v = np.asarray(v, dtype=float)
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
-    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
-    return S
+    return np.einsum("...b,abc->...ac", np.asarray(v, dtype=float), _LEVI_CIVITA)

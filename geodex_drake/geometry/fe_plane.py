@@ -26,7 +26,7 @@ import functools
 import numpy as np
 from scipy.linalg import lapack
 
-from geodex_drake.geometry.contacts import LEVI_CIVITA
+from geodex_drake.geometry.contacts import skew
 
 # Singular values below this fraction of the largest one count as zero.
 RANK_TOLERANCE = 1e-9
@@ -210,7 +210,9 @@ def _closed_form(positions, com, gravity, mass):
     H = _helmert(n)
     q = H[1:] @ positions                                 # (L, n - 1, 3), centred
     M, d = 3 * (n - 1), 3 * n - 6
-    W = np.einsum("ljb,acb->ljac", q, LEVI_CIVITA)         # the blocks -skew(q_j)
+    # The blocks -skew(q_j), as skew(-q) (not -skew(q)): its zeros are +0, and the sign
+    # of W's first entry decides LAPACK's Householder reflector, so B's signs.
+    W = skew(-q)
     Q, R = _complete_qr(W.reshape(L, M, 3))               # (L, M, M), (L, 3, 3)
     offset = positions.sum(axis=1) / n - com              # (L, 3)
     force = mass * gravity                                # (L, 3) or (1, 3)
