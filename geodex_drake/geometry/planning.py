@@ -391,8 +391,8 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
     # After a solve changed the basis, the next step is solved alone too (a warm
     # start that holds costs one d x d check there); once a step keeps its basis, the
     # following ones are checked in batches.
-    t, basis, window, probe = 0, warm_start, _window(max(g.dimension for g in groups)
-                                                     if groups else 0, T), True
+    t, basis, window, probe = 0, warm_start, _first_window(
+        max((g.dimension for g in groups), default=0), T), True
     while t < T:
         g = where[t]
         if g < 0:
@@ -447,6 +447,13 @@ def _plan_arrays(problems: RobustProblems, errors, *, offset=0, warm_start=None)
     if errors == "raise" and found:
         raise found[min(found)]
     return TrajectoryPlan(problems, ok, forces, margins, centers, bases, found)
+
+
+def _first_window(dimension, steps) -> int:
+    """The steps the first batched check covers: all of them for small LPs, and
+    _LARGE_WINDOW for large ones, where a d x d inverse for each step beyond the
+    basis's first run would be wasted (the window then doubles while the basis holds)."""
+    return steps if dimension <= 8 else _LARGE_WINDOW
 
 
 def _window(dimension, accepted) -> int:
