@@ -87,33 +87,92 @@ MOTION_FIELDS = ("object", "directives", "plant_config", "grasp", "arm_motion", 
                  "object_params")
 
 
-@pytest.fixture(scope="session", autouse=True)
-def plan_each_motion_once():
-    """MakeStation (and RunExperiment through it) plans each scenario's motion once per test
-    session: the grasp's inverse kinematics solves from every start and costs seconds, and
-    its answer is a function of the motion fields (MOTION_FIELDS) and SolveGrasp's start
-    seed alone; each station gets its own copy. Tests of PlanStationMotion itself call it
-    directly and are not affected."""
+_PLANNED = {}  # the session's planned motions, by motion fields and start seed
+
+
+def planned_motion(scenario, *, checked=False):
+    """PlanStationMotion(scenario), planned once per test session: the grasp's inverse
+    kinematics solves from every start and costs seconds, and its answer is a function of
+    the motion fields (MOTION_FIELDS) and SolveGrasp's start seed alone; each caller gets
+    its own copy. Errors (an infeasible grasp) are raised each time, not kept."""
     import copy
 
     import yaml
     from pydrake.common.yaml import yaml_dump_typed
 
-    from geodex_drake.station import station
     from geodex_drake.station.grasping import SolveGrasp
+    from geodex_drake.station.motion import PlanStationMotion
 
-    plan, planned = station.PlanStationMotion, {}
+    if not checked:
+        scenario.check()
+    fields = yaml.safe_load(yaml_dump_typed(scenario))
+    key = (yaml.safe_dump({name: fields.get(name) for name in MOTION_FIELDS}),
+           SolveGrasp.__kwdefaults__["start_seed"])
+    if key not in _PLANNED:
+        _PLANNED[key] = PlanStationMotion(scenario, checked=True)
+    return copy.deepcopy(_PLANNED[key])
 
-    def plan_once(scenario, *, checked=False):
-        if not checked:
-            scenario.check()
-        fields = yaml.safe_load(yaml_dump_typed(scenario))
-        key = (yaml.safe_dump({name: fields.get(name) for name in MOTION_FIELDS}),
-               SolveGrasp.__kwdefaults__["start_seed"])
-        if key not in planned:
-            planned[key] = plan(scenario, checked=True)
-        return copy.deepcopy(planned[key])
 
-    station.PlanStationMotion = plan_once
+@pytest.fixture(scope="session", autouse=True)
+def plan_each_motion_once():
+    """MakeStation (and RunExperiment through it) plans each scenario's motion once per test
+    session (planned_motion). Tests that need a scenario's motion but do not test its
+    planning take it from the `plan_motion` fixture, the same cache; tests of
+    PlanStationMotion itself call it directly and are not affected."""
+    from geodex_drake.station import station
+
+    plan = station.PlanStationMotion
+    station.PlanStationMotion = planned_motion
     yield
     station.PlanStationMotion = plan
+
+
+@pytest.fixture(scope="session")
+def plan_motion():
+    """planned_motion: a scenario's motion from the session's cache."""
+    return planned_motion
+
+
+@pytest.fixture(scope="session", autouse=True)
+def parse_each_data_file_once():
+    """The packaged taxel layout and scenario file are parsed once per test session, not at
+    every TaxelLayout.load() and LoadScenario (pure-Python YAML: 25 ms and 35 ms a parse, and
+    the suite does it about a thousand times). The cache is keyed on the file's path and
+    text, so a file a test writes or changes is parsed anew, and its errors are raised
+    each time; each caller gets its own copy."""
+    import copy
+    from pathlib import Path
+
+    from geodex_drake._paths import models_dir
+    from geodex_drake.models import taxels
+    from geodex_drake.station import scenario
+
+    load_layout, entries = taxels.TaxelLayout.__dict__["load"], scenario._scenario_entries
+    layouts, files = {}, {}
+
+    def cached(cache, key, make):
+        if key not in cache:
+            cache[key] = make()
+        return copy.deepcopy(cache[key])
+
+    def load_once(cls, path=None):
+        resolved = Path(path) if path is not None else models_dir() / taxels.TAXEL_FILE
+        try:
+            text = resolved.read_text()
+        except (OSError, UnicodeDecodeError):
+            return load_layout.__func__(cls, path)  # its own error
+        return cached(layouts, (cls, str(resolved), text),
+                      lambda: load_layout.__func__(cls, path))
+
+    def entries_once(path):
+        try:
+            text = Path(path).read_text()
+        except (OSError, UnicodeDecodeError):
+            return entries(path)
+        return cached(files, (str(path), text), lambda: entries(path))
+
+    taxels.TaxelLayout.load = classmethod(load_once)
+    scenario._scenario_entries = entries_once
+    yield
+    taxels.TaxelLayout.load = load_layout
+    scenario._scenario_entries = entries

@@ -17,7 +17,7 @@ from geodex_drake.experiments.summary import NOT_JUDGED, format_summary, metric_
 from geodex_drake.experiments.report import table_iii_rows
 from geodex_drake.experiments.run import RunExperiment
 from geodex_drake.models.catalog import directives_file, model_file
-from geodex_drake.station.motion import GetObjectBody, PlanStationMotion
+from geodex_drake.station.motion import GetObjectBody
 from geodex_drake.station.scenario import LoadScenario
 from geodex_drake.station.station import MakeStation
 
@@ -251,10 +251,10 @@ def _bumped_wrench(folder, scenario, station):
 
 
 @pytest.fixture(scope="module")
-def wrench_grasp():
+def wrench_grasp(plan_motion):
     """The packaged wrench grasp and the motion planned for it (one IK for both runs)."""
     scenario = LoadScenario(scenario_name="wrench_grasp")
-    return scenario, PlanStationMotion(scenario)
+    return scenario, plan_motion(scenario)
 
 
 def test_the_wrench_grasp_is_held_by_its_fingertips_alone(wrench_grasp):

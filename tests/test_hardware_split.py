@@ -127,14 +127,13 @@ def test_the_feedback_codes():
 # -- one process over memq: the robot's refusals, the controller's hold -----------------
 
 @pytest.fixture(scope="module")
-def wrench():
+def wrench(plan_motion):
     """The wrench grasp with the paper's sensor, seed 0, and its planned motion."""
-    from geodex_drake.station.motion import PlanStationMotion
     from geodex_drake.station.scenario import LoadScenario
 
     scenario = LoadScenario(scenario_name="wrench_grasp",
                             overrides={"sensor": "paper", "random_seed": 0})
-    return scenario, PlanStationMotion(scenario)
+    return scenario, plan_motion(scenario)
 
 
 def _simulator(builder, initialize=True):

@@ -15,7 +15,6 @@ from pydrake.systems.framework import DiagramBuilder
 import hand_models
 from geodex_drake import AdmittanceParams
 from geodex_drake.models import TaxelLayout
-from geodex_drake.station.motion import PlanStationMotion
 from geodex_drake.station.scenario import LoadScenario
 from geodex_drake.station.station import MakeStation
 from geodex_drake.systems.admittance import AdmittanceController
@@ -178,13 +177,13 @@ def test_the_admittance_controller_holds_and_commands_no_force_on_hold(hand_and_
         q_cmd, controller.get_hand_desired_state_output_port().Eval(context)[:len(start)])
 
 
-def test_the_station_s_controller_sees_what_the_sensor_model_reports():
+def test_the_station_s_controller_sees_what_the_sensor_model_reports(plan_motion):
     """In one process the interface loses nothing: in the grasp, the tactile contacts (the
     readings at the robot model's fingertip poses) equal the sensor model's own summary
     (at the poses of its update: the same within 0.1 mm of fingertip motion at rest), and
     the robot model's positions are the plant's."""
     scenario = LoadScenario(scenario_name="wrench_grasp")
-    station = MakeStation(scenario, motion=PlanStationMotion(scenario))
+    station = MakeStation(scenario, motion=plan_motion(scenario))
     simulator = Simulator(station)
     simulator.AdvanceTo(0.1)
     context = simulator.get_context()

@@ -77,9 +77,9 @@ def actuated_positions(plant, context, instance_name):
 
 
 @pytest.mark.parametrize("name", list(scenario_names()))
-def test_station_builds_with_named_subsystems_and_ports(name):
+def test_station_builds_with_named_subsystems_and_ports(name, plan_motion):
     scenario = LoadScenario(scenario_name=name)
-    motion = PlanStationMotion(scenario)
+    motion = plan_motion(scenario)
     diagram = MakeStation(scenario, meshcat=None, motion=motion)
     names = {system.get_name() for system in diagram.GetSystems()}
     assert SUBSYSTEMS <= names and (scenario.pivot is None) == ("hand_reference" not in names)
@@ -153,11 +153,11 @@ def test_station_builds_with_named_subsystems_and_ports(name):
                                    atol=1e-12)
 
 
-def test_the_station_starts_where_its_motion_says():
+def test_the_station_starts_where_its_motion_says(plan_motion):
     """A negative control: the station takes q0 from the motion it is given, not from the
     scenario; a motion of another plant is refused."""
     scenario = LoadScenario(scenario_name="sphere_pinch")
-    motion = PlanStationMotion(scenario)
+    motion = plan_motion(scenario)
     q0 = motion.q0.copy()
     plant = MakeStation(scenario, motion=motion).GetSubsystemByName("plant")
     q0[plant.GetJointByName("joint_1").position_start()] += 0.1
@@ -292,7 +292,7 @@ def _arm_overlaps(scenario, q) -> bool:
     return _arm_overlap_depth(plant, context) > 0
 
 
-def test_a_grasp_with_the_arm_through_itself_is_refused():
+def test_a_grasp_with_the_arm_through_itself_is_refused(plan_motion):
     """SolveGrasp rejects every answer in which the arm's links overlap, and says so. The
     case collides by construction, on any machine: the arm is held (fixed_position_indices)
     at seeded positions where two of its links overlap by more than 5 mm, and the grasp asks
@@ -339,7 +339,7 @@ def test_a_grasp_with_the_arm_through_itself_is_refused():
     for name in scenario_names():
         scenario = LoadScenario(scenario_name=name)
         if scenario.robot.arm is not None:
-            assert not _arm_overlaps(scenario, PlanStationMotion(scenario).q0), name
+            assert not _arm_overlaps(scenario, plan_motion(scenario).q0), name
 
 
 def _arm_overlap_depth(plant, context) -> float:
@@ -372,7 +372,7 @@ def _hold(scenario, motion, seconds=0.5, seed=7):
     return np.array(positions), at_grasp
 
 
-def test_the_fixed_hand_holds_the_sphere_in_the_air_and_a_missed_grasp_drops_it():
+def test_the_fixed_hand_holds_the_sphere_in_the_air_and_a_missed_grasp_drops_it(plan_motion):
     """fixed_hand_grasp: no arm (no arm trajectory, no arm source), only the hand's joints
     move in the IK, and the sphere, a free body 15 cm up, stays in the air: over 1 cm above
     the table and within 5 mm of its start for 0.5 s. The negative control: the index and
@@ -380,7 +380,7 @@ def test_the_fixed_hand_holds_the_sphere_in_the_air_and_a_missed_grasp_drops_it(
     stop short of the sphere; it drops."""
     scenario = LoadScenario(scenario_name="fixed_hand_grasp")
     assert scenario.robot.arm is None
-    motion = PlanStationMotion(scenario)
+    motion = plan_motion(scenario)
     assert motion.arm_trajectory is None and motion.hand_reference is None
     plant, context = _scenario_plant(scenario)
     hand = plant.GetModelInstanceByName(scenario.robot.hand)
@@ -396,18 +396,18 @@ def test_the_fixed_hand_holds_the_sphere_in_the_air_and_a_missed_grasp_drops_it(
     points[1:] *= 1.5  # the index and middle: 13 mm off the sphere's surface
     missed = LoadScenario(scenario_name="fixed_hand_grasp", overrides={
         "grasp": {"contact_points": points.tolist()}})
-    dropped, _ = _hold(missed, PlanStationMotion(missed))
+    dropped, _ = _hold(missed, plan_motion(missed))
     assert np.max(np.linalg.norm(dropped - dropped[0], axis=1)) > 0.005
 
 
-def test_a_random_context_starts_at_the_grasp_and_the_object_stays():
+def test_a_random_context_starts_at_the_grasp_and_the_object_stays(plan_motion):
     """diagram.SetRandomContext(context, RandomGenerator(7)) draws the sensor's errors and
     puts the plant at the motion's q0: the cylinder, grasped where it stands, neither
     falls over nor moves by 5 mm in 0.5 s; and a context moved off q0 (every position by
     0.01) is back at q0 after it: the random context is the grasp, not whatever the
     context held."""
     scenario = LoadScenario(scenario_name="cylinder_grasp")
-    motion = PlanStationMotion(scenario)
+    motion = plan_motion(scenario)
     positions, at_grasp = _hold(scenario, motion)
     assert at_grasp
     assert np.max(np.linalg.norm(positions - positions[0], axis=1)) < 0.005
