@@ -3,6 +3,8 @@ the index fingertip of the fixed hand pinch a welded sphere. With the estimator 
 the loop the force error converges; with a wrong sign or (in effect) zero gain it
 does not (negative controls)."""
 
+import functools
+
 import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
@@ -51,7 +53,13 @@ directives:
 def pinch_positions():
     """The hand's positions of the pinch by IK (SolveGrasp): the thumb and the index
     fingertip skins 0.25 mm deep in the sphere at the ends of its diameter along
-    PINCH_AXIS_W, their pads within 5 deg of the contact normals."""
+    PINCH_AXIS_W, their pads within 5 deg of the contact normals. Solved once per session
+    (tests/test_visualization.py's recording uses them too); a copy each call."""
+    return _pinch_positions().copy()
+
+
+@functools.lru_cache(maxsize=1)
+def _pinch_positions():
     plant = make_plant(DiagramBuilder(), SPHERE_CENTER, weld=False)
     context = plant.CreateDefaultContext()
     nominal = plant.GetPositions(context)
@@ -72,7 +80,14 @@ def pinch():
     return pinch_positions()
 
 
-def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=3.0, seed=1, tactile=None):
+# The runs last 2 s and are judged over their last second. Measured (seed 1, 0.25 s
+# windows): the loop's force error is under 0.03 N from 0.5 s on and stays there to 3 s;
+# with the wrong sign it is 1.0-1.25 N, and with no gain 1.48 N from the planned
+# squeeze, from 0.25 s on to 3 s. (The runs were 3 s, judged from 2 s.)
+DURATION, JUDGED_FROM = 2.0, 1.0  # [s]
+
+
+def run_pinch(q, *, swap_sign=False, stiffness=30.0, duration=DURATION, seed=1, tactile=None):
     """Simulates the pinch from the hand's positions q; returns the logged times and data."""
     builder = DiagramBuilder()
     plant = make_plant(builder, SPHERE_CENTER)
@@ -140,12 +155,12 @@ def test_force_error_converges_with_the_estimator_in_the_loop(converged):
     assert np.all(data["planner_status"][times > 1.0] == Status.OK)
     desired = data["desired"][-1].reshape(-1, 3)
     assert np.linalg.norm(desired[:2], axis=1).min() > 1.0  # a real squeeze was planned
-    assert force_error(times, data, after=2.0) < 0.1
+    assert force_error(times, data, after=JUDGED_FROM) < 0.1
 
 
 def test_wrong_sign_does_not_converge(pinch):
     times, data = run_pinch(pinch, swap_sign=True)
-    assert force_error(times, data, after=2.0) > 0.3
+    assert force_error(times, data, after=JUDGED_FROM) > 0.3
 
 
 def test_zero_gain_does_not_converge(pinch, converged):
@@ -154,7 +169,7 @@ def test_zero_gain_does_not_converge(pinch, converged):
     planned is never reached."""
     planned = converged[1]["desired"][-1]
     times, data = run_pinch(pinch, stiffness=1e9)
-    assert force_error(times, data, after=2.0, desired=planned) > 0.3
+    assert force_error(times, data, after=JUDGED_FROM, desired=planned) > 0.3
 
 
 def test_a_saturated_pinch_is_reported_and_the_simulation_goes_on(pinch):
