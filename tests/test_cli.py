@@ -18,6 +18,24 @@ def geodex(*arguments, timeout=300):
                           capture_output=True, text=True, timeout=timeout)
 
 
+def geodex_all(*commands, timeout=300):
+    """geodex(*arguments) of each of `commands` (independent ones), run at the same time
+    (each process starts with seconds of imports): their CompletedProcess, in order."""
+    started = [(arguments, subprocess.Popen(
+        [sys.executable, "-m", "geodex_drake", *arguments], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)) for arguments in commands]
+    done = []
+    try:
+        for arguments, process in started:
+            stdout, stderr = process.communicate(timeout=timeout)
+            done.append(subprocess.CompletedProcess(process.args, process.returncode,
+                                                    stdout, stderr))
+    finally:
+        for _, process in started:
+            process.kill()
+    return done
+
+
 def test_scenarios_lists_each_with_a_line():
     result = geodex("scenarios")
     assert result.returncode == 0, result.stderr
@@ -54,13 +72,12 @@ def test_run_prints_the_summary_side_by_side_and_writes_json(tmp_path):
 
 
 def test_bad_input_is_a_clear_error_without_a_traceback():
-    for arguments, message in [
-            (("run", "hammer_grasp"), "unknown scenario 'hammer_grasp'"),
-            (("run", "wrench_grasp", "--set", "planner.min_forse=1"), "planner.min_forse"),
-            (("run", "wrench_grasp", "--set", "planner.min_force=abc"),
-             "cannot set planner.min_force = 'abc'"),
-            (("run", "wrench_grasp", "--set", "oops"), "--set expects KEY=VALUE")]:
-        result = geodex(*arguments)
+    cases = [(("run", "hammer_grasp"), "unknown scenario 'hammer_grasp'"),
+             (("run", "wrench_grasp", "--set", "planner.min_forse=1"), "planner.min_forse"),
+             (("run", "wrench_grasp", "--set", "planner.min_force=abc"),
+              "cannot set planner.min_force = 'abc'"),
+             (("run", "wrench_grasp", "--set", "oops"), "--set expects KEY=VALUE")]
+    for (_, message), result in zip(cases, geodex_all(*(arguments for arguments, _ in cases))):
         assert result.returncode == 2, result.stderr
         assert message in result.stderr and "Traceback" not in result.stderr
 
@@ -251,11 +268,16 @@ def test_run_and_scenarios_take_a_scenario_file_of_ones_own(tmp_path):
     entry = yaml.safe_load(scenario_file().read_text())["sphere_pinch"]
     mine = tmp_path / "mine.yaml"
     mine.write_text(yaml.safe_dump({"my_pinch": {**entry, "description": "my own pinch"}}))
-    listed = geodex("scenarios", "--scenario-file", str(mine))
-    assert listed.returncode == 0 and listed.stdout == "my_pinch  my own pinch\n"
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("{}\n")
     out = tmp_path / "run.json"
-    ran = geodex("run", "my_pinch", "--scenario-file", str(mine), "--duration", "0.2",
-                 "--quiet", "--json", str(out))
+    listed, ran, other, none = geodex_all(
+        ("scenarios", "--scenario-file", str(mine)),
+        ("run", "my_pinch", "--scenario-file", str(mine), "--duration", "0.2", "--quiet",
+         "--json", str(out)),
+        ("run", "sphere_pinch", "--scenario-file", str(mine), "--duration", "0.2"),
+        ("scenarios", "--scenario-file", str(empty)))
+    assert listed.returncode == 0 and listed.stdout == "my_pinch  my own pinch\n"
     assert ran.returncode == 0, ran.stderr
     assert ran.stdout.startswith("my_pinch:\n")
     assert "non-fingertip contact [N]" in ran.stdout
@@ -264,10 +286,6 @@ def test_run_and_scenarios_take_a_scenario_file_of_ones_own(tmp_path):
     # 0.2 s end before the judged window (hold_start 1 s): measured over nothing, missing.
     assert record["non_fingertip_contact_N"] is None and record["judged"] is False
     # The file's scenarios only: the packaged ones are not in it.
-    other = geodex("run", "sphere_pinch", "--scenario-file", str(mine), "--duration", "0.2")
     assert other.returncode == 2
     assert "unknown scenario 'sphere_pinch'; known: my_pinch" in other.stderr
-    empty = tmp_path / "empty.yaml"
-    empty.write_text("{}\n")
-    none = geodex("scenarios", "--scenario-file", str(empty))
     assert none.returncode == 2 and "holds no scenario" in none.stderr
