@@ -421,9 +421,9 @@ def test_two_processes_judge_as_the_one_process_run(tmp_path):
 
 def test_the_robot_without_a_controller_fails_clearly():
     url = _free_bus()
-    sim = _Command("hardware-sim", "wrench_grasp", "--lcm-url", url, "--wait", "5", "--quiet")
+    sim = _Command("hardware-sim", "wrench_grasp", "--lcm-url", url, "--wait", "2", "--quiet")
     assert sim.finish() == 1
-    assert f"no hand command on ALLEGRO_COMMAND at {url} within 5 s" in sim.stderr
+    assert f"no hand command on ALLEGRO_COMMAND at {url} within 2 s" in sim.stderr
     assert "Traceback" not in sim.stderr
 
 
