@@ -404,7 +404,17 @@ def test_trials_of_a_scenario_file_run_in_every_worker_and_resume_only_on_it(tmp
     command = [sys.executable, "-m", "geodex_drake", "trials", "my_pinch", "--scenario-file",
                path.name, "--n", "2", "--feedback", "estimated", "--workers", "2", *short,
                "--json", str(out), "--quiet"]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    # A missing one is an error naming the option (run meanwhile: independent of the rest).
+    missing = subprocess.Popen([*command[:6], str(tmp_path / "none.yaml"), *command[7:]],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                              cwd=tmp_path)
+        _, missing_err = missing.communicate(timeout=120)
+    finally:
+        missing.kill()
+    assert missing.returncode == 2
+    assert f"--scenario-file {tmp_path / 'none.yaml'}: no such file" in missing_err
     assert done.returncode == 0, done.stderr
     document = json.loads(out.read_text())
     assert document["scenario"] == "my_pinch"
@@ -419,8 +429,3 @@ def test_trials_of_a_scenario_file_run_in_every_worker_and_resume_only_on_it(tmp
     assert again.returncode == 2
     assert "holds trials of the scenario file as it was before a change" in again.stderr
     assert "Traceback" not in again.stderr
-    # A missing one is an error naming the option.
-    missing = subprocess.run([*command[:6], str(tmp_path / "none.yaml"), *command[7:]],
-                             capture_output=True, text=True, timeout=120)
-    assert missing.returncode == 2
-    assert f"--scenario-file {tmp_path / 'none.yaml'}: no such file" in missing.stderr
