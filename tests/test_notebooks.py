@@ -67,14 +67,43 @@ def test_python3_kernel_runs_this_interpreter():
         f"the 'python3' kernel runs {command!r} ({spec.resource_dir}), not {sys.executable}"
 
 
-@pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_runs_shortened(name, monkeypatch, tmp_path):
+@pytest.fixture(scope="module")
+def executed(tmp_path_factory):
+    """Every notebook run to the end in its shortened form, each in its own kernel and
+    folder, the kernels at the same time (each spends seconds starting and importing):
+    {name: the executed notebook, or the error its run raised}."""
+    import asyncio
+    import os
+
     nbclient, _, _, _ = _jupyter()
-    notebook = _read(name)
-    monkeypatch.setenv("GEODEX_NOTEBOOK_SHORT", "1")  # the kernel inherits the environment
-    client = nbclient.NotebookClient(notebook, timeout=CELL_TIMEOUT, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
-    client.execute()  # raises CellExecutionError, naming the cell, on an error
+    notebooks = {name: _read(name) for name in NOTEBOOKS}
+    clients = [nbclient.NotebookClient(
+        notebook, timeout=CELL_TIMEOUT, kernel_name="python3",
+        resources={"metadata": {"path": str(tmp_path_factory.mktemp(name.split(".")[0]))}})
+        for name, notebook in notebooks.items()]
+
+    async def run_all():
+        return await asyncio.gather(*(client.async_execute() for client in clients),
+                                    return_exceptions=True)
+
+    saved = os.environ.get("GEODEX_NOTEBOOK_SHORT")
+    os.environ["GEODEX_NOTEBOOK_SHORT"] = "1"  # the kernels inherit the environment
+    try:
+        outcomes = asyncio.run(run_all())
+    finally:
+        if saved is None:
+            del os.environ["GEODEX_NOTEBOOK_SHORT"]
+        else:
+            os.environ["GEODEX_NOTEBOOK_SHORT"] = saved
+    return {name: notebooks[name] if outcome is None or not isinstance(outcome, BaseException)
+            else outcome for name, outcome in zip(notebooks, outcomes)}
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_notebook_runs_shortened(name, executed):
+    notebook = executed[name]
+    if isinstance(notebook, BaseException):
+        raise notebook  # CellExecutionError, naming the cell, on an error
     warned = [output.text for cell in notebook.cells for output in cell.get("outputs", [])
               if output.output_type == "stream" and output.name == "stderr"
               and re.search(r"\w+Warning: ", output.text)]
