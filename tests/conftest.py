@@ -65,6 +65,66 @@ def pytest_configure(config):
     seed = config.getoption("--ik-start-seed")
     if seed is not None and seed < 0:
         raise pytest.UsageError(f"--ik-start-seed must be an integer >= 0, got {seed}")
+    config.addinivalue_line(
+        "markers", "alone: runs while no other test does (with pytest-xdist's workers, "
+                   "`-n 2`): it paces or times processes on the wall clock")
+
+
+# With pytest-xdist (`pytest -n 2`, the suite's command) the tests run in two worker
+# processes at once. A test marked `alone` paces or times processes on the wall clock, and
+# another worker's test on the same cores could starve them; so every test takes a turn
+# lock (two files shared by the workers): a shared turn for the others, an exclusive turn
+# for an `alone` test, which also closes the gate to the tests that come after it, so that
+# it waits only for the test running in the other worker to end. Without workers nothing
+# is locked.
+_TURN_FILES = {}
+
+
+def _turn_files(config):
+    workerinput = getattr(config, "workerinput", None)
+    if workerinput is None:
+        return None
+    if not _TURN_FILES:
+        import tempfile
+        from pathlib import Path
+
+        folder = Path(tempfile.gettempdir()) / f"geodex-pytest-{workerinput['testrunuid']}"
+        folder.mkdir(exist_ok=True)
+        # Kept open for the session: a file removed after this worker's end is no matter.
+        _TURN_FILES.update({name: open(folder / name, "a+") for name in ("gate", "turn")})
+    return _TURN_FILES
+
+
+def pytest_unconfigure(config):
+    import shutil
+
+    if _TURN_FILES:
+        folder = _TURN_FILES["turn"].name.rsplit("/", 1)[0]
+        for file in _TURN_FILES.values():
+            file.close()
+        _TURN_FILES.clear()
+        shutil.rmtree(folder, ignore_errors=True)  # the other worker's open files stay valid
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    import fcntl
+
+    files = _turn_files(item.config)
+    if files is None:
+        return (yield)
+    gate, turn = files["gate"].fileno(), files["turn"].fileno()
+    alone = item.get_closest_marker("alone") is not None
+    fcntl.flock(gate, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+    fcntl.flock(turn, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+    if not alone:
+        fcntl.flock(gate, fcntl.LOCK_UN)
+    try:  # set-up, call and teardown, module and session fixtures included
+        return (yield)
+    finally:
+        fcntl.flock(turn, fcntl.LOCK_UN)
+        if alone:
+            fcntl.flock(gate, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session", autouse=True)

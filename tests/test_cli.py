@@ -234,6 +234,7 @@ def test_run_and_trials_take_every_sensor_preset(command):
     assert "saturating" in parser.format_help()
 
 
+@pytest.mark.alone  # the command's wall time is bounded
 def test_a_missing_output_folder_fails_at_once():
     """The output paths are checked before the scenario is loaded and anything simulated:
     the command (a process, imports included) ends in seconds, naming the path."""

@@ -383,6 +383,7 @@ LATENCY_SPREAD = 0.35
 
 
 @pytest.mark.slow  # about 80 s: the two processes, then the two references
+@pytest.mark.alone  # the robot is paced on the wall clock
 def test_two_processes_judge_as_the_one_process_run(tmp_path):
     """The split in two processes succeeds where the one-process station does (the same
     seed, whose sensor errors it draws alike), with a true force error as far from the
@@ -427,6 +428,7 @@ def test_the_robot_without_a_controller_fails_clearly():
     assert "Traceback" not in sim.stderr
 
 
+@pytest.mark.alone  # the robot is paced on the wall clock, the kill timed on it
 @pytest.mark.parametrize("hand_timeout", ["0.1", "none"])
 def test_killing_the_controller_mid_hold(tmp_path, hand_timeout):
     """The controller dies 3 s into the grasp (before the lift): the hand's driver drops

@@ -40,6 +40,19 @@ def test_ci_runs_the_readme_test_command_in_a_fresh_venv():
     assert "rm -rf .venv" in ci and "set -euo pipefail" in ci
 
 
+def test_the_test_command_runs_two_workers_that_the_test_extras_install():
+    """The suite runs in two pytest-xdist workers, one file's tests in one worker (its
+    module fixtures set up once); the wall-clock tests, marked `alone`, run while no other
+    test does (tests/conftest.py)."""
+    import tomllib
+    _, install_and_test = setup_commands()
+    words = shlex.split(install_and_test.split("&&")[-1])
+    assert words == [".venv/bin/pytest", "-n", "2", "--dist", "loadfile"], words
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert any(re.match(r"pytest-xdist\b", requirement)
+               for requirement in project["optional-dependencies"]["test"])
+
+
 def test_readme_has_no_unfilled_placeholder():
     readme = (ROOT / "README.md").read_text()
     assert not re.search(r"\b[A-Z]+_(TABLE|SECTION)\b", readme)

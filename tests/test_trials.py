@@ -229,6 +229,7 @@ def test_dask_gives_the_local_backends_metrics(local_run, tmp_path):
         assert _metrics(record) == _metrics(local[key])  # exactly: deterministic
 
 
+@pytest.mark.alone  # the trials' wall time and the stop are timed
 @pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
 def test_an_interruption_stops_the_running_trials_at_once(signal_number, tmp_path):
     """The signal comes once the first record is written, while the next trials run (the
