@@ -215,6 +215,24 @@ def test_confidence_level_scales_the_ellipsoid(rng):
     assert safe.total_normal_force > 1.3 * one_sigma.total_normal_force
 
 
+def test_confidence_scale_is_the_chi2_quantile_and_is_never_nan():
+    """The scale is scipy.stats' chi2 quantile (computed without importing scipy.stats);
+    without fingers there is no reading error (scale 0, coverage 1), not NaN."""
+    from scipy import stats
+
+    for fingers in (1, 2, 3, 4, 7, 16):
+        for p in (0.01, 0.2, 0.5, 0.9, 0.99):
+            scale = confidence_scale(p, fingers)
+            assert scale == pytest.approx(np.sqrt(stats.chi2.ppf(p, fingers)), rel=1e-14)
+            assert coverage(scale, fingers) == pytest.approx(p, abs=1e-12)
+    assert confidence_scale(0.9, 0) == 0.0 and coverage(2.0, 0) == 1.0
+    for bad in (-1, 2.5, "3", None):
+        with pytest.raises(ValueError, match="num_fingers"):
+            confidence_scale(0.9, bad)
+    with pytest.raises(ValueError, match="scale"):
+        coverage(-1.0, 3)
+
+
 def test_two_finger_pinch(rng):
     """The sphere pinch: a 1-D FE-plane (the squeeze), through the COM."""
     contacts = ContactSet(positions=[[0.04, 0, 0], [-0.04, 0, 0]],

@@ -22,9 +22,9 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
-from geodex_drake.geometry.checks import real
+from geodex_drake.geometry.checks import integer, real
 from geodex_drake.geometry.fe_plane import FEPlane
 
 
@@ -34,18 +34,25 @@ def confidence_scale(confidence: float | None, num_fingers: int) -> float:
     None is the paper's 1 sigma ellipsoid, m^T D m <= 1 (r = 1), which holds only
     chi2.cdf(1, n_fingers) of Gaussian errors (about 20% for 3 fingers).
     A probability p in (0, 1) gives the ellipsoid that holds a fraction p of
-    Gaussian reading errors: r^2 = chi2.ppf(p, n_fingers).
+    Gaussian reading errors: r^2 = chi2.ppf(p, n_fingers), which is 0 without fingers
+    (no reading, no reading error).
+    (chi2 by scipy.special, as scipy.stats computes it: importing scipy.stats would add
+    about a second to importing the geometry.)
     """
+    num_fingers = integer("num_fingers", num_fingers, low=0, high=10 ** 6)
     if confidence is None:
         return 1.0
     p = real("confidence (None: the paper's 1 sigma, or a probability)", confidence,
              low=0.0, high=1.0, open_low=True, open_high=True)
-    return float(np.sqrt(stats.chi2.ppf(p, num_fingers)))
+    return float(np.sqrt(2.0 * special.gammaincinv(num_fingers / 2, p))) if num_fingers else 0.0
 
 
 def coverage(scale: float, num_fingers: int) -> float:
-    """The fraction of Gaussian reading errors inside the ellipsoid of this scale."""
-    return float(stats.chi2.cdf(scale ** 2, num_fingers))
+    """The fraction of Gaussian reading errors inside the ellipsoid of this scale
+    (chi2.cdf(scale^2, n_fingers); 1 without fingers)."""
+    scale = real("scale", scale, low=0.0)
+    num_fingers = integer("num_fingers", num_fingers, low=0, high=10 ** 6)
+    return float(special.chdtr(num_fingers, scale ** 2)) if num_fingers else 1.0
 
 
 def finger_projection(normals, fingers, B) -> np.ndarray:
