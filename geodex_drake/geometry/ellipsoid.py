@@ -37,7 +37,7 @@ def confidence_scale(confidence: float | None, num_fingers: int) -> float:
     Gaussian reading errors: r^2 = chi2.ppf(p, n_fingers), which is 0 without fingers
     (no reading, no reading error).
     (chi2 by scipy.special, as scipy.stats computes it: importing scipy.stats would add
-    about a second to importing the geometry.)
+    about half a second to importing the geometry.)
     """
     num_fingers = integer("num_fingers", num_fingers, low=0, high=10 ** 6)
     if confidence is None:

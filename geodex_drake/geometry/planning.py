@@ -61,6 +61,7 @@ from geodex_drake.geometry.uncertainty import ContactUncertainty
 # that passes doubles it.
 _MIN_WINDOW = 256
 _LARGE_WINDOW = 16
+_SMALL_LP = 8  # the largest FE-plane dimension d the windows treat as small
 # A plan is in equilibrium when the net force (and the net torque beyond the
 # contacts' torque_tolerance) is at most this fraction of the weight (at least 1 N),
 # plus the rounding of summing its forces.
@@ -453,16 +454,16 @@ def _first_window(dimension, steps) -> int:
     """The steps the first batched check covers: all of them for small LPs, and
     _LARGE_WINDOW for large ones, where a d x d inverse for each step beyond the
     basis's first run would be wasted (the window then doubles while the basis holds)."""
-    return steps if dimension <= 8 else _LARGE_WINDOW
+    return steps if dimension <= _SMALL_LP else _LARGE_WINDOW
 
 
 def _window(dimension, accepted) -> int:
     """The steps the next batched check covers, after a run of `accepted` steps kept
     their basis: for small LPs 4 times that run (at least _MIN_WINDOW), since a check
-    costs little a step; for large ones (d > 8, where each step's check is a d x d
+    costs little a step; for large ones (d > _SMALL_LP, where each step's check is a d x d
     inverse) about that run (at least _LARGE_WINDOW), which is about how long the next
     one lasts, so that few inverses are made for steps beyond it."""
-    if dimension <= 8:
+    if dimension <= _SMALL_LP:
         return max(_MIN_WINDOW, 4 * accepted)
     return max(_LARGE_WINDOW, accepted)
 
