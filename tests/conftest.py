@@ -108,11 +108,11 @@ def pytest_unconfigure(config):
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    import fcntl
-
     files = _turn_files(item.config)
     if files is None:
         return (yield)
+    import fcntl  # (POSIX; only with workers)
+
     gate, turn = files["gate"].fileno(), files["turn"].fileno()
     alone = item.get_closest_marker("alone") is not None
     fcntl.flock(gate, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
@@ -150,13 +150,21 @@ MOTION_FIELDS = ("object", "directives", "plant_config", "grasp", "arm_motion", 
 _PLANNED = {}  # the session's planned motions, by motion fields and start seed
 
 
+def _cached(cache, key, make):
+    """A deep copy of cache[key], made by make() on first use (an error is raised each
+    time, not kept)."""
+    import copy
+
+    if key not in cache:
+        cache[key] = make()
+    return copy.deepcopy(cache[key])
+
+
 def planned_motion(scenario, *, checked=False):
     """PlanStationMotion(scenario), planned once per test session: the grasp's inverse
     kinematics solves from every start and costs seconds, and its answer is a function of
     the motion fields (MOTION_FIELDS) and SolveGrasp's start seed alone; each caller gets
     its own copy. Errors (an infeasible grasp) are raised each time, not kept."""
-    import copy
-
     import yaml
     from pydrake.common.yaml import yaml_dump_typed
 
@@ -168,9 +176,7 @@ def planned_motion(scenario, *, checked=False):
     fields = yaml.safe_load(yaml_dump_typed(scenario))
     key = (yaml.safe_dump({name: fields.get(name) for name in MOTION_FIELDS}),
            SolveGrasp.__kwdefaults__["start_seed"])
-    if key not in _PLANNED:
-        _PLANNED[key] = PlanStationMotion(scenario, checked=True)
-    return copy.deepcopy(_PLANNED[key])
+    return _cached(_PLANNED, key, lambda: PlanStationMotion(scenario, checked=True))
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -200,7 +206,6 @@ def parse_each_data_file_once():
     the suite does it about a thousand times). The cache is keyed on the file's path and
     text, so a file a test writes or changes is parsed anew, and its errors are raised
     each time; each caller gets its own copy."""
-    import copy
     from pathlib import Path
 
     from geodex_drake._paths import models_dir
@@ -210,18 +215,13 @@ def parse_each_data_file_once():
     load_layout, entries = taxels.TaxelLayout.__dict__["load"], scenario._scenario_entries
     layouts, files = {}, {}
 
-    def cached(cache, key, make):
-        if key not in cache:
-            cache[key] = make()
-        return copy.deepcopy(cache[key])
-
     def load_once(cls, path=None):
         resolved = Path(path) if path is not None else models_dir() / taxels.TAXEL_FILE
         try:
             text = resolved.read_text()
         except (OSError, UnicodeDecodeError):
             return load_layout.__func__(cls, path)  # its own error
-        return cached(layouts, (cls, str(resolved), text),
+        return _cached(layouts, (cls, str(resolved), text),
                       lambda: load_layout.__func__(cls, path))
 
     def entries_once(path):
@@ -229,7 +229,7 @@ def parse_each_data_file_once():
             text = Path(path).read_text()
         except (OSError, UnicodeDecodeError):
             return entries(path)
-        return cached(files, (str(path), text), lambda: entries(path))
+        return _cached(files, (str(path), text), lambda: entries(path))
 
     taxels.TaxelLayout.load = classmethod(load_once)
     scenario._scenario_entries = entries_once
